@@ -1,0 +1,30 @@
+# Sourced by the other scripts: create or reuse the project's virtual environment (.venv).
+# Reinstalls only when pyproject.toml changed since the last install.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="${SPECTROBOT_VENV:-$ROOT/.venv}"
+find_python() {
+  for py in python3.12 "$HOME/.pyenv/versions/3.12"*/bin/python3.12 /usr/bin/python3.12; do
+    if command -v "$py" >/dev/null 2>&1 && "$py" -c 'import sys; assert sys.version_info[:2] == (3, 12)' 2>/dev/null; then
+      command -v "$py"; return 0
+    fi
+  done
+  echo "spectrobot: Python 3.12 is required (LeRobot 0.6 needs it); install it and retry" >&2
+  return 1
+}
+if [ ! -x "$VENV/bin/python" ]; then
+  PY="$(find_python)"
+  echo "spectrobot: creating $VENV with $PY" >&2
+  "$PY" -m venv "$VENV"
+fi
+STAMP="$VENV/.spectrobot-installed"
+WANT="$(cat "$ROOT/pyproject.toml" | sha256sum | cut -d' ' -f1)"
+if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$WANT" ]; then
+  echo "spectrobot: installing the package and its test tools into $VENV (first time: a few minutes)" >&2
+  "$VENV/bin/python" -m pip install -q --upgrade pip 2>&1 | grep -v "is ignored" >&2 || true
+  "$VENV/bin/python" -m pip install -q -e "$ROOT[dev]" 2>&1 | grep -v "is ignored" >&2 || true
+  "$VENV/bin/python" -c 'import spectrobot_lerobot, lerobot' || { echo "spectrobot: install failed" >&2; exit 1; }
+  echo "$WANT" > "$STAMP"
+fi
+export PATH="$VENV/bin:$PATH"
+export HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}"

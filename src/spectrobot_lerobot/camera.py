@@ -1,0 +1,241 @@
+"""SpectrobotCamera: joins one source subscription to one streaming spectrogram, as a LeRobot camera.
+
+A worker thread wakes every 1/fps, feeds the samples that arrived since its last tick to the engine
+and publishes a new frame when there were any. A source that stops delivering therefore stops the
+frames, and `read_latest()` notices it: it raises the source's own error (naming the device) as soon as
+the source reports one, and a TimeoutError once the newest frame is older than `max_age_ms`.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from lerobot.cameras.camera import Camera
+
+from .config import SpectrobotCameraConfig
+from .dsp.streaming import StreamingSpectrogram
+from .errors import DeviceAlreadyConnectedError, DeviceNotConnectedError, SourceConfigError
+from .sources.base import SOURCE_TYPES, Source, Subscription, acquire_source, release_source, source_class
+
+log = logging.getLogger(__name__)
+
+RATE_TOLERANCE = 1e-3  # 0.1 %: beyond it the image's frequency axis would be visibly wrong
+FIRST_FRAME_TIMEOUT_S = 1.0
+
+
+@dataclass(frozen=True)
+class FrameInfo:
+    """What one frame shows: its newest sample, on the device's count and clock, and the losses so far."""
+
+    frame: int  # frames produced since connect(), from 1
+    timestamp: float  # time.perf_counter() when the frame was made
+    newest_index: int  # stream index of the newest sample in the frame
+    device_time: float  # device clock (s) at that sample
+    lost_samples: int  # samples missing from the stream since connect() (drawn black)
+    discontinuities: int  # times the device restarted its sample count (image started afresh)
+
+
+class SpectrobotCamera(Camera):
+    """A tactile sensor seen as a camera whose image is the spectrogram of its last few seconds."""
+
+    def __init__(self, config: SpectrobotCameraConfig) -> None:
+        super().__init__(config)
+        self.config = config
+        self.settings = config.spectrogram_settings()
+        self._source_cls = source_class(config.source)
+        self.spec, self.channel, self.channel_options = self._source_cls.spec_for(config.settings())
+        self._source: Source | None = None
+        self._sub: Subscription | None = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._cond = threading.Condition()
+        self._frame: np.ndarray | None = None
+        self._info: FrameInfo | None = None
+        self._consumed = 0
+        self._error: BaseException | None = None
+
+    def __str__(self) -> str:
+        return f"SpectrobotCamera({self.spec.kind} {self.spec.address}, channel {self.channel!r})"
+
+    # ---- lifecycle ----------------------------------------------------------------------------
+    @property
+    def is_connected(self) -> bool:
+        return self._thread is not None
+
+    def connect(self, warmup: bool = True) -> None:
+        if self.is_connected:
+            raise DeviceAlreadyConnectedError(f"{self} is already connected")
+        source = acquire_source(self.spec, self._source_cls)
+        try:
+            sub = source.subscribe(self.channel, self.channel_options, max_seconds=max(10.0, 2 * self.settings.seconds))
+            self._check_rate(sub)
+        except BaseException:
+            release_source(source)
+            raise
+        self._source, self._sub = source, sub
+        self._engine = StreamingSpectrogram(self.settings)
+        self._lost_before_reset = 0
+        self._discontinuities = 0
+        self._frame, self._info, self._consumed, self._error = None, None, 0, None
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name=f"{self}-worker", daemon=True)
+        self._thread.start()
+        try:
+            self._wait_for_frame(0, FIRST_FRAME_TIMEOUT_S + (self.config.warmup_s if warmup else 0.0))
+        except BaseException:
+            self.disconnect()
+            raise
+        if warmup and self.config.warmup_s:
+            time.sleep(self.config.warmup_s)
+
+    def _check_rate(self, sub: Subscription) -> None:
+        want, got = self.config.sample_rate, sub.sample_rate
+        if abs(got - want) > RATE_TOLERANCE * want:
+            raise SourceConfigError(
+                f"{self}: the device delivers {got:g} S/s on {sub.channel.name!r} but sample_rate={want:g} "
+                f"was configured (tolerance {RATE_TOLERANCE:.1%}); set sample_rate: {got:g}")
+
+    def disconnect(self) -> None:
+        if not self.is_connected:
+            raise DeviceNotConnectedError(f"{self} is not connected")
+        self._stop.set()
+        with self._cond:
+            self._cond.notify_all()
+        assert self._thread is not None
+        self._thread.join(timeout=1.0)
+        self._thread = None
+        if self._source is not None and self._sub is not None:
+            self._source.unsubscribe(self._sub)
+            release_source(self._source)
+        self._source, self._sub = None, None
+
+    # ---- the worker ---------------------------------------------------------------------------
+    def _run(self) -> None:
+        period = 1.0 / float(self.config.fps or 30)
+        next_tick = time.perf_counter()
+        frames = 0
+        assert self._sub is not None
+        while not self._stop.is_set():
+            try:
+                blocks = self._sub.read(timeout=0.0)
+            except Exception as exc:  # the source's fault: keep it for the readers, retry next tick
+                with self._cond:
+                    self._error = exc
+                    self._cond.notify_all()
+                blocks = []
+            if blocks:
+                for block in blocks:
+                    self._push(block.data, block.first_index)
+                frames += 1
+                self._publish(frames, blocks[-1])
+            next_tick += period
+            delay = next_tick - time.perf_counter()
+            if delay < 0:  # fell behind (slow machine): skip the missed ticks, never burst
+                next_tick = time.perf_counter()
+                delay = 0.0
+            self._stop.wait(delay)
+
+    def _push(self, data: np.ndarray, first_index: int) -> None:
+        try:
+            self._engine.push(data, first_index)
+        except ValueError:  # the device restarted its count: a new stream, a fresh image
+            log.warning("%s: sample index went back to %d; starting a new image", self, first_index)
+            self._lost_before_reset += self._engine.lost_samples
+            self._discontinuities += 1
+            self._engine.reset()
+            self._engine.push(data, first_index)
+
+    def _publish(self, number: int, newest: Any) -> None:
+        s = self._engine
+        last = newest.end_index - 1
+        info = FrameInfo(
+            frame=number,
+            timestamp=time.perf_counter(),
+            newest_index=last,
+            device_time=newest.device_time + (len(newest.data) - 1) / newest.sample_rate,
+            lost_samples=self._lost_before_reset + s.lost_samples,
+            discontinuities=self._discontinuities,
+        )
+        image = s.image()
+        with self._cond:
+            self._frame, self._info, self._error = image, info, None
+            self._cond.notify_all()
+
+    # ---- reading ------------------------------------------------------------------------------
+    def _require_connected(self) -> None:
+        if not self.is_connected:
+            raise DeviceNotConnectedError(f"{self} is not connected. Call connect() first.")
+
+    def _wait_for_frame(self, after: int, timeout_s: float) -> np.ndarray:
+        """The newest frame numbered above `after`, waiting up to `timeout_s`."""
+        deadline = time.perf_counter() + timeout_s
+        with self._cond:
+            while self._info is None or self._info.frame <= after:
+                if self._error is not None:
+                    raise self._error
+                remaining = deadline - time.perf_counter()
+                if remaining <= 0 or self._stop.is_set():
+                    raise TimeoutError(f"{self}: no new frame within {timeout_s * 1e3:.0f} ms "
+                                       f"(is the device streaming?)")
+                self._cond.wait(remaining)
+            assert self._frame is not None
+            self._consumed = self._info.frame
+            return self._frame
+
+    def read(self) -> np.ndarray:
+        """The next frame made after this call (blocks up to 10 frame periods, at least 1 s)."""
+        self._require_connected()
+        with self._cond:
+            current = self._info.frame if self._info else 0
+        return self._wait_for_frame(current, max(1.0, 10.0 / float(self.config.fps or 30)))
+
+    def async_read(self, timeout_ms: float = 200) -> np.ndarray:
+        """The newest frame not yet returned by read/async_read, waiting up to `timeout_ms` for one."""
+        self._require_connected()
+        return self._wait_for_frame(self._consumed, timeout_ms / 1e3)
+
+    def read_latest(self, max_age_ms: int = 500) -> np.ndarray:
+        """The newest frame, without waiting. Raises the source's error if it reported one, or
+        TimeoutError if the newest frame is older than `max_age_ms` (a silent device)."""
+        self._require_connected()
+        with self._cond:
+            frame, info, error = self._frame, self._info, self._error
+        if error is not None:
+            raise error
+        if frame is None or info is None:
+            raise RuntimeError(f"{self} has not produced a frame yet")
+        age_ms = (time.perf_counter() - info.timestamp) * 1e3
+        if age_ms > max_age_ms:
+            raise TimeoutError(f"{self}: newest frame is {age_ms:.0f} ms old (max_age_ms={max_age_ms}); "
+                               f"the device has stopped delivering samples")
+        return frame
+
+    @property
+    def frame_info(self) -> FrameInfo | None:
+        """Newest sample index, device time and lost-sample count of the newest frame."""
+        with self._cond:
+            return self._info
+
+    @property
+    def lost_samples(self) -> int:
+        info = self.frame_info
+        return info.lost_samples if info else 0
+
+    # ---- discovery ----------------------------------------------------------------------------
+    @staticmethod
+    def find_cameras() -> list[dict[str, Any]]:
+        """Every source each backend can reach now; a backend whose SDK is missing is skipped."""
+        found: list[dict[str, Any]] = []
+        for kind in SOURCE_TYPES:
+            try:
+                found += source_class(kind).find()
+            except ImportError as exc:
+                log.info("spectrobot source %r unavailable: %s", kind, exc)
+            except Exception as exc:
+                log.warning("spectrobot source %r: discovery failed: %s", kind, exc)
+        return found

@@ -1,0 +1,14 @@
+"""Pure numerics: the spectrogram definition, its streaming engine and the image step. No I/O, no threads."""
+
+from .image import ColumnImager
+from .spectrogram import SpectrogramSettings, render_spectrogram, settings_problems, spectrogram_psd
+from .streaming import StreamingSpectrogram
+
+__all__ = [
+    "ColumnImager",
+    "SpectrogramSettings",
+    "StreamingSpectrogram",
+    "render_spectrogram",
+    "settings_problems",
+    "spectrogram_psd",
+]

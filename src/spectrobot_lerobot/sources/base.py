@@ -1,0 +1,353 @@
+"""What every acquisition backend shares: sample blocks, subscriptions, the reader thread, the registry.
+
+A *source* is one connection to one device. It owns exactly one reader thread that pulls samples from
+the device and fans them out, per channel, to *subscriptions* (one per camera). Sources are shared: two
+cameras on two channels of one device hold one source, reference counted by the registry below.
+
+Backends subclass `Source` and implement five hooks (`_connect`, `_disconnect`, `_add_channel`,
+`_remove_channel`, `_poll`); everything about threads, fan-out, bounded buffering and error delivery
+lives here once.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import threading
+import time
+from abc import ABC, abstractmethod
+from collections import deque
+from collections.abc import Callable, Hashable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..errors import SourceLostError
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class SampleBlock:
+    """Consecutive samples of one channel.
+
+    `first_index` counts samples since the stream started on the device; a jump between two blocks is
+    a gap of exactly that many lost samples (a pause has no jump). `device_time` is the device clock,
+    in seconds, at the first sample.
+    """
+
+    data: np.ndarray  # 1-D float64, in `unit`
+    first_index: int
+    device_time: float
+    sample_rate: float
+
+    @property
+    def end_index(self) -> int:
+        return self.first_index + len(self.data)
+
+
+@dataclass(frozen=True)
+class ChannelInfo:
+    """What a backend tells about a channel it agreed to stream."""
+
+    key: Hashable  # the backend's own handle, used in `_publish`
+    name: str  # human-readable, e.g. "AI0" or "ch1"
+    sample_rate: float
+    unit: str
+
+
+@dataclass(frozen=True)
+class SourceSpec:
+    """Which device connection, and how to open it.
+
+    `kind` picks the backend; `address` identifies the connection (two specs with the same kind and
+    address share one source); `options` are the device-wide settings, which must agree between the
+    cameras that share it.
+    """
+
+    kind: str
+    address: str
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def key(self) -> tuple[str, str]:
+        return (self.kind, self.address)
+
+
+class Subscription:
+    """One consumer's view of one channel: a bounded queue of sample blocks plus the source's error.
+
+    The queue never grows past `max_samples`: when the consumer falls behind, the oldest blocks are
+    dropped, and since every block keeps its `first_index`, the consumer sees the drop as a gap of
+    exactly the dropped count (`dropped_samples` says how many were ours, not the device's).
+    """
+
+    def __init__(self, source: Source, channel: ChannelInfo, max_samples: int) -> None:
+        self.source = source
+        self.channel = channel
+        self.max_samples = max(1, int(max_samples))
+        self.dropped_samples = 0
+        self._blocks: deque[SampleBlock] = deque()
+        self._queued = 0
+        self._error: BaseException | None = None
+        self._cond = threading.Condition()
+
+    @property
+    def sample_rate(self) -> float:
+        return self.channel.sample_rate
+
+    @property
+    def unit(self) -> str:
+        return self.channel.unit
+
+    @property
+    def error(self) -> BaseException | None:
+        """The source's current fault, or None while data flows."""
+        return self._error
+
+    def put(self, block: SampleBlock) -> None:
+        with self._cond:
+            self._error = None
+            self._blocks.append(block)
+            self._queued += len(block.data)
+            while self._queued > self.max_samples and len(self._blocks) > 1:
+                old = self._blocks.popleft()
+                self._queued -= len(old.data)
+                self.dropped_samples += len(old.data)
+            self._cond.notify_all()
+
+    def fail(self, error: BaseException | None) -> None:
+        with self._cond:
+            self._error = error
+            self._cond.notify_all()
+
+    def space(self) -> int:
+        """Samples that fit before the oldest would be dropped (for sources that can wait instead)."""
+        with self._cond:
+            return self.max_samples - self._queued
+
+    def read(self, timeout: float = 0.0) -> list[SampleBlock]:
+        """All queued blocks, oldest first; waits up to `timeout` s for the first. Raises the source's
+        error once the queue is empty, so data received before a fault is still delivered."""
+        with self._cond:
+            if not self._blocks and self._error is None and timeout > 0:
+                self._cond.wait(timeout)
+            if not self._blocks and self._error is not None:
+                raise self._error
+            blocks = list(self._blocks)
+            self._blocks.clear()
+            self._queued = 0
+            return blocks
+
+
+class Source(ABC):
+    """One device connection with one reader thread. Backends implement the `_hooks`."""
+
+    kind: ClassVar[str]
+    #: How long the reader thread may take to notice a stop request; `_poll` must return this often.
+    poll_interval_s: ClassVar[float] = 0.05
+
+    def __init__(self, spec: SourceSpec) -> None:
+        self.spec = spec
+        self._subs: dict[Hashable, list[Subscription]] = {}
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.last_data_time: float | None = None
+
+    # ---- what backends implement -------------------------------------------------------------
+    @abstractmethod
+    def _connect(self) -> None:
+        """Open the device (called once, before the reader thread starts). Raise SourceConnectionError
+        / SourceConfigError with a message naming the address and the allowed values."""
+
+    @abstractmethod
+    def _disconnect(self) -> None:
+        """Release the device (called after the reader thread has stopped)."""
+
+    @abstractmethod
+    def _add_channel(self, channel: str | int, options: Mapping[str, Any]) -> ChannelInfo:
+        """Start streaming `channel` (may be called while the reader runs; hold `self._lock` if the
+        backend's state needs it). Raise SourceConfigError listing the available channels."""
+
+    @abstractmethod
+    def _remove_channel(self, key: Hashable) -> None:
+        """Stop streaming a channel nobody subscribes to any more."""
+
+    @abstractmethod
+    def _poll(self) -> None:
+        """Reader-thread body: wait at most `poll_interval_s` for data and hand each channel's new
+        samples to `_publish`. Raise SourceLostError when the device is gone; the loop reports it to
+        every subscriber and keeps polling, so a backend that recovers just publishes again."""
+
+    # ---- for backends --------------------------------------------------------------------------
+    def _publish(self, key: Hashable, data: np.ndarray, first_index: int, device_time: float,
+                 sample_rate: float) -> None:
+        block = SampleBlock(np.asarray(data, dtype=np.float64), int(first_index), float(device_time),
+                            float(sample_rate))
+        self.last_data_time = time.monotonic()
+        with self._lock:
+            subs = list(self._subs.get(key, ()))
+        for sub in subs:
+            sub.put(block)
+
+    def _fail_all(self, error: BaseException | None) -> None:
+        with self._lock:
+            subs = [s for lst in self._subs.values() for s in lst]
+        for sub in subs:
+            sub.fail(error)
+
+    def _min_space(self, key: Hashable) -> int:
+        """Free room in the fullest subscriber of `key` (unpaced sources wait on it instead of dropping)."""
+        with self._lock:
+            subs = list(self._subs.get(key, ()))
+        return min((s.space() for s in subs), default=0)
+
+    @property
+    def stopping(self) -> bool:
+        return self._stop.is_set()
+
+    # ---- lifecycle (the registry calls these) --------------------------------------------------
+    @property
+    def name(self) -> str:
+        return f"{self.spec.kind} {self.spec.address}"
+
+    def open(self) -> None:
+        self._connect()
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name=f"spectrobot-{self.name}", daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            if self._thread.is_alive():
+                log.warning("reader thread of %s did not stop within 2 s", self.name)
+            self._thread = None
+        self._disconnect()
+
+    def subscribe(self, channel: str | int, options: Mapping[str, Any] | None = None,
+                  max_seconds: float = 10.0) -> Subscription:
+        """A queue of `channel`'s samples holding at most `max_seconds` of them."""
+        with self._lock:
+            info = self._add_channel(channel, dict(options or {}))
+            sub = Subscription(self, info, max_samples=int(max_seconds * info.sample_rate))
+            self._subs.setdefault(info.key, []).append(sub)
+            return sub
+
+    def unsubscribe(self, sub: Subscription) -> None:
+        with self._lock:
+            subs = self._subs.get(sub.channel.key, [])
+            if sub in subs:
+                subs.remove(sub)
+            if not subs and sub.channel.key in self._subs:
+                del self._subs[sub.channel.key]
+                self._remove_channel(sub.channel.key)
+
+    def _run(self) -> None:
+        failed = False
+        while not self._stop.is_set():
+            try:
+                self._poll()
+                failed = False
+            except Exception as exc:  # a backend fault reaches every consumer, then we retry
+                if not isinstance(exc, SourceLostError | ConnectionError):
+                    log.exception("reader of %s failed", self.name)
+                if not failed:
+                    log.warning("%s: %s", self.name, exc)
+                failed = True
+                self._fail_all(exc)
+                self._stop.wait(self.poll_interval_s)
+
+    # ---- configuration (no device I/O) ------------------------------------------------------
+    @classmethod
+    def settings_problems(cls, settings: Mapping[str, Any]) -> list[str]:
+        """Problems with this backend's camera settings, found at configuration time. `settings` holds
+        every field of the camera config; each message names the field, its value and what is allowed."""
+        return []
+
+    @classmethod
+    @abstractmethod
+    def spec_for(cls, settings: Mapping[str, Any]) -> tuple[SourceSpec, str | int, dict[str, Any]]:
+        """(device spec, channel, per-channel options) for one camera's settings."""
+
+    # ---- discovery -----------------------------------------------------------------------------
+    @classmethod
+    def find(cls) -> list[dict[str, Any]]:
+        """What this backend can reach right now, one dict per device/channel, for `find_cameras()`.
+        Each dict has at least `type`, `source`, `id`, and a `config` mapping ready for the camera."""
+        return []
+
+
+# ---- the registry: one shared connection per device ---------------------------------------------
+#: Backends by `source` name; values are "module:Class" so that SDKs are imported only when used.
+SOURCE_TYPES: dict[str, str] = {
+    "simulated": "spectrobot_lerobot.sources.simulated:SimulatedSource",
+    "opendaq": "spectrobot_lerobot.sources.opendaq:OpenDAQSource",
+    "teensy": "spectrobot_lerobot.sources.teensy:TeensySource",
+}
+
+
+def register_source_type(kind: str, target: str | type[Source]) -> None:
+    """Make `source: kind` available (used by `sim/` for its world-fed source)."""
+    SOURCE_TYPES[kind] = target  # type: ignore[assignment]
+
+
+def source_class(kind: str) -> type[Source]:
+    try:
+        target = SOURCE_TYPES[kind]
+    except KeyError:
+        raise ValueError(f"source={kind!r} is unknown; allowed: {sorted(SOURCE_TYPES)}") from None
+    if isinstance(target, str):
+        module, _, name = target.partition(":")
+        return getattr(importlib.import_module(module), name)
+    return target
+
+
+@dataclass
+class _Entry:
+    source: Source
+    users: int
+
+
+_registry: dict[tuple[str, str], _Entry] = {}
+_registry_lock = threading.Lock()
+
+
+def acquire_source(spec: SourceSpec, factory: Callable[[SourceSpec], Source] | None = None) -> Source:
+    """The open source for `spec`, opening it on first use. Device-wide options must match."""
+    with _registry_lock:
+        entry = _registry.get(spec.key)
+        if entry is not None:
+            if dict(entry.source.spec.options) != dict(spec.options):
+                raise ValueError(
+                    f"{spec.kind} {spec.address!r} is already open with settings "
+                    f"{dict(entry.source.spec.options)}; a second camera asked for {dict(spec.options)}. "
+                    "Cameras sharing one device must agree on its device-wide settings.")
+            entry.users += 1
+            return entry.source
+        source = (factory or source_class(spec.kind))(spec)
+        source.open()
+        _registry[spec.key] = _Entry(source, 1)
+        return source
+
+
+def release_source(source: Source) -> None:
+    """Drop one user; the last one closes the connection."""
+    with _registry_lock:
+        entry = _registry.get(source.spec.key)
+        if entry is None or entry.source is not source:
+            return
+        entry.users -= 1
+        if entry.users > 0:
+            return
+        del _registry[source.spec.key]
+    source.close()
+
+
+def open_sources() -> dict[tuple[str, str], int]:
+    """Open connections and their user counts (for tests and diagnostics)."""
+    with _registry_lock:
+        return {k: e.users for k, e in _registry.items()}

@@ -1,0 +1,138 @@
+"""SpectrobotCamera on the simulated source: LeRobot's camera contract and the one-spectrogram rule."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig, render_spectrogram
+from spectrobot_lerobot.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError, SourceLostError
+from spectrobot_lerobot.sources import open_sources
+from spectrobot_lerobot.sources.simulated import SimulatedSignal
+
+
+@pytest.fixture
+def camera():
+    cam = SpectrobotCamera(SpectrobotCameraConfig())
+    yield cam
+    if cam.is_connected:
+        cam.disconnect()
+
+
+def test_connect_is_fast_and_frames_have_the_camera_shape(camera):
+    t0 = time.perf_counter()
+    camera.connect()
+    assert time.perf_counter() - t0 < 1.0
+    frame = camera.read_latest()
+    assert frame.shape == (224, 224, 3) and frame.dtype == np.uint8
+    assert (frame[:, :, 0] == frame[:, :, 1]).all() and (frame[:, :, 0] == frame[:, :, 2]).all()
+
+
+def test_read_async_read_and_read_latest_semantics(camera):
+    camera.connect()
+    first = camera.frame_info.frame
+    camera.read()
+    assert camera.frame_info.frame > first
+    camera.async_read(timeout_ms=500)
+    before = camera.frame_info.frame
+    camera.async_read(timeout_ms=500)  # the previous one was consumed: waits for a newer frame
+    assert camera.frame_info.frame > before
+    time.sleep(0.3)
+    assert camera.read_latest() is camera.read_latest()  # peeking does not consume or wait
+
+
+def test_frames_are_produced_at_fps_and_scroll(camera):
+    camera.connect()
+    a = camera.frame_info
+    time.sleep(1.0)
+    b = camera.frame_info
+    assert 20 <= b.frame - a.frame <= 32
+    assert b.newest_index - a.newest_index == pytest.approx(20_000, rel=0.15)
+    assert b.lost_samples == 0
+
+
+def test_camera_frame_equals_offline_render_of_the_same_samples(camera):
+    camera.connect()
+    time.sleep(3.2)  # a full 2.9 s history
+    with camera._cond:  # frame and its info are published together
+        frame, info = camera._frame, camera._info
+    x = SimulatedSignal(0, 20_000).generate(0, 0, info.newest_index + 1)
+    first = camera._engine.origin
+    np.testing.assert_array_equal(frame, render_spectrogram(x[first:], 20_000.0))
+    assert frame[:, :, 0].max(axis=0).min() > 0  # full history: no black column
+
+
+def test_state_errors_are_lerobots(camera):
+    with pytest.raises(DeviceNotConnectedError):
+        camera.read_latest()
+    with pytest.raises(DeviceNotConnectedError):
+        camera.disconnect()
+    camera.connect()
+    with pytest.raises(DeviceAlreadyConnectedError):
+        camera.connect()
+
+
+def test_disconnect_stops_every_thread_within_a_second_and_reconnects(camera):
+    for _ in range(2):
+        camera.connect()
+        camera.read()
+        t0 = time.perf_counter()
+        camera.disconnect()
+        assert time.perf_counter() - t0 < 1.0
+        assert not [t for t in threading.enumerate() if t.name.startswith("spectrobot") or "SpectrobotCamera" in t.name]
+        assert open_sources() == {}
+
+
+def test_two_cameras_on_one_device_share_the_connection():
+    a = SpectrobotCamera(SpectrobotCameraConfig(channel=0))
+    b = SpectrobotCamera(SpectrobotCameraConfig(channel=5))
+    a.connect()
+    b.connect()
+    try:
+        assert open_sources() == {("simulated", "seed=0"): 2}
+        time.sleep(0.5)
+        assert not np.array_equal(a.read_latest(), b.read_latest())
+    finally:
+        a.disconnect()
+        assert open_sources() == {("simulated", "seed=0"): 1}
+        b.disconnect()
+
+
+def test_a_failing_source_is_reported_by_read_latest_within_a_second(camera):
+    camera.connect()
+    lost = SourceLostError("simulated seed=0: gone (test)")
+    source = camera._source
+    original = source._poll
+
+    def dead_poll():
+        raise lost
+
+    source._poll = dead_poll  # the device vanishes: the reader raises on every poll
+    t0 = time.perf_counter()
+    with pytest.raises(SourceLostError, match="gone"):
+        while time.perf_counter() - t0 < 2.0:
+            camera.read_latest()
+            time.sleep(0.01)
+    assert time.perf_counter() - t0 < 1.0
+    source._poll = original  # it comes back: frames resume
+    time.sleep(0.3)
+    camera.read_latest()
+
+
+def test_a_silent_source_makes_read_latest_time_out(camera):
+    camera.connect()
+    source = camera._source
+    source._poll = lambda: source._stop.wait(0.01)  # stays connected but delivers nothing
+    time.sleep(0.7)
+    with pytest.raises(TimeoutError, match="stopped delivering"):
+        camera.read_latest(max_age_ms=500)
+
+
+def test_find_cameras_lists_the_simulated_channels():
+    found = SpectrobotCamera.find_cameras()
+    sims = [f for f in found if f["source"] == "simulated"]
+    assert len(sims) == 8 and all(SpectrobotCameraConfig(**{k: v for k, v in f["config"].items() if k != "type"})
+                                  for f in sims)
