@@ -1,12 +1,14 @@
 """spectrobot-lerobot: high-bandwidth tactile sensors as LeRobot cameras.
 
 Importing this package registers the camera type `spectrobot` with LeRobot (`--robot.cameras=
-"{tactile: {type: spectrobot}}"`). LeRobot imports it through the `lerobot_camera_spectrobot` shim.
+"{tactile: {type: spectrobot}}"`), and the simulated shake-sort robot, teleoperator and env (sim/).
+LeRobot imports it through the `lerobot_camera_spectrobot` shim.
 """
 
 from .camera import FrameInfo, SpectrobotCamera
 from .config import SpectrobotCameraConfig
 from .dsp import SpectrogramSettings, StreamingSpectrogram, render_spectrogram, spectrogram_psd
+from . import sim  # noqa: E402,I001  (registers the simulated robot, teleoperator, env and source)
 
 __all__ = [
     "FrameInfo",

@@ -1,0 +1,162 @@
+"""`--env.type=spectrobot_shake_sort`: the same world as a gymnasium env, for `lerobot-eval`.
+
+Observations match what `lerobot-record` writes for the simulated robot (`pixels: {top, tactile}`,
+`agent_pos` = the six joint positions) so a policy trained on a recorded dataset evaluates without
+renaming. The tactile image is the camera's own spectrogram of the world's sensor samples, stepped in
+simulated time. Before each box appears the world idles for one image history, as it does between
+recorded episodes, so the first frames are not blacker than in the dataset.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
+
+from ..config import SpectrobotCameraConfig
+from ..dsp.streaming import StreamingSpectrogram
+from ..episodes import write_episode
+from .world import JOINTS, World
+
+GYM_ID = "gym_spectrobot_shake_sort/ShakeSort-v0"
+TASK = "Pick up the box, shake it, and put it in the bin for its content"
+
+
+class ShakeSortEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(self, fps: int = 30, world_seed: int = 0, tactile: dict | None = None, top_height: int = 96,
+                 top_width: int = 128, labels_path: str | None = None, episode_length: int | None = None,
+                 render_mode: str = "rgb_array") -> None:
+        self.fps = int(fps)
+        self.episode_length = episode_length  # TimeLimit truncates; we only need it to log the episode
+        self.metadata = {**self.metadata, "render_fps": self.fps}
+        self.render_mode = render_mode
+        self.world_seed = int(world_seed)
+        self.camera = SpectrobotCameraConfig(**{"source": "sim_world", **(tactile or {})})
+        self.settings = self.camera.spectrogram_settings()
+        self.top_shape = (int(top_height), int(top_width), 3)
+        self.labels_path = labels_path
+        self.task = "shake_sort"
+        self.task_description = TASK
+        pixels = {
+            "top": gym.spaces.Box(0, 255, self.top_shape, np.uint8),
+            "tactile": gym.spaces.Box(0, 255, (self.camera.height, self.camera.width, 3), np.uint8),
+        }
+        self.observation_space = gym.spaces.Dict({
+            "pixels": gym.spaces.Dict(pixels),
+            "agent_pos": gym.spaces.Box(-180.0, 180.0, (len(JOINTS),), np.float32),
+        })
+        self.action_space = gym.spaces.Box(-180.0, 180.0, (len(JOINTS),), np.float32)
+        self.world: World | None = None
+        self._episode_index = 0
+        self._steps = 0
+        self._logged = True
+
+    def _observation(self) -> dict[str, Any]:
+        assert self.world is not None
+        return {
+            "pixels": {"top": self.world.render_top(*self.top_shape[:2]), "tactile": self.engine.image()},
+            "agent_pos": self.world.joints().astype(np.float32),
+        }
+
+    def _advance(self, dt: float) -> None:
+        assert self.world is not None
+        first = self.world.synth.index
+        self.engine.push(self.world.step(dt), first)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if self.world is not None and self._steps:
+            self._log()  # ended without a delivery (truncated)
+        if seed is not None:
+            self._episode_index = int(seed)
+        self.world = World(self.world_seed, self.camera.sample_rate)
+        self.engine = StreamingSpectrogram(self.settings)
+        self._advance(self.settings.seconds)  # idle at home: a full tactile history, as when recording
+        self.episode = self.world.begin_episode(self._episode_index)
+        self._episode_index += 1
+        self._logged = False
+        self._steps = 0
+        return self._observation(), {"is_success": False, "content": self.episode.content}
+
+    def step(self, action):
+        assert self.world is not None
+        self.world.set_targets(np.asarray(action, dtype=np.float64))
+        self._advance(1.0 / self.fps)
+        self._steps += 1
+        ep = self.episode
+        terminated = ep.released
+        info = {"is_success": ep.success, "content": ep.content, "delivered": ep.delivered}
+        if terminated or (self.episode_length is not None and self._steps >= self.episode_length):
+            self._log()
+        return self._observation(), float(ep.success), terminated, False, info
+
+    def _log(self) -> None:
+        if self.labels_path and not self._logged:
+            ep = self.episode
+            write_episode(self.labels_path, episode=ep.index, true=ep.content, chosen=ep.delivered, success=ep.success)
+            self._logged = True
+
+    def render(self) -> np.ndarray:
+        assert self.world is not None
+        return self.world.render_top(192, 256)
+
+    def close(self) -> None:
+        self.world = None
+
+
+if GYM_ID not in gym.registry:
+    gym.register(id=GYM_ID, entry_point="spectrobot_lerobot.sim.env:ShakeSortEnv")
+
+
+@EnvConfig.register_subclass("spectrobot_shake_sort")
+@dataclass
+class ShakeSortEnvConfig(EnvConfig):
+    task: str | None = "ShakeSort-v0"
+    fps: int = 30
+    episode_length: int = 360  # steps: 12 s, room for the demonstrated ~9 s
+    world_seed: int = 0
+    tactile: dict[str, Any] = field(default_factory=dict)  # camera settings, as in --robot.cameras
+    top_height: int = 96
+    top_width: int = 128
+    labels_path: Path | None = None  # JSON Lines per episode (spectrobot_lerobot.episodes)
+    features: dict[str, PolicyFeature] = field(default_factory=dict)
+    features_map: dict[str, str] = field(default_factory=lambda: {
+        ACTION: ACTION,
+        "agent_pos": OBS_STATE,
+        "pixels/top": f"{OBS_IMAGES}.top",
+        "pixels/tactile": f"{OBS_IMAGES}.tactile",
+    })
+
+    def __post_init__(self) -> None:
+        cam = SpectrobotCameraConfig(**{"source": "sim_world", **self.tactile})  # validates the settings
+        self.features = {
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(len(JOINTS),)),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(len(JOINTS),)),
+            "pixels/top": PolicyFeature(type=FeatureType.VISUAL, shape=(self.top_height, self.top_width, 3)),
+            "pixels/tactile": PolicyFeature(type=FeatureType.VISUAL, shape=(cam.height, cam.width, 3)),
+        }
+
+    @property
+    def package_name(self) -> str:
+        return "gym_spectrobot_shake_sort"
+
+    @property
+    def gym_kwargs(self) -> dict:
+        return {
+            "fps": self.fps,
+            "world_seed": self.world_seed,
+            "tactile": dict(self.tactile),
+            "top_height": self.top_height,
+            "top_width": self.top_width,
+            "labels_path": str(self.labels_path) if self.labels_path else None,
+            "episode_length": self.episode_length,
+            "max_episode_steps": self.episode_length,
+        }

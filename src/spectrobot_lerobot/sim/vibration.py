@@ -1,0 +1,146 @@
+"""What the gripper's tactile sensor hears: box contents bouncing, motors whining, a noise floor.
+
+Physics kept to what makes the four classes differ the way they do on the real robot (docs/simulation.md):
+- each object in the box is a point mass bouncing between the box floor and lid while the box is shaken;
+  an impact's strength is mass x relative speed; plastic is soft (long contact: mostly low modes), metal is
+  hard (short contact: all modes up to ~20 kHz and beyond);
+- every impact rings the gripper's structural modes (constant Q: higher modes die faster);
+- each moving joint adds gear whine at a pitch proportional to its speed plus broadband motor noise;
+- a white sensor noise floor, index-exact as in the simulated source.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..sources.simulated import noise_floor
+
+MODES_HZ = np.array([1_850.0, 4_300.0, 7_600.0, 12_500.0, 23_000.0, 41_000.0, 61_000.0])
+MODE_GAIN = np.array([1.0, 0.8, 0.9, 0.6, 0.5, 0.35, 0.25])
+MODE_Q = 25.0
+RING_S = 0.03  # an impact is synthesised over this span (all modes are > 40 dB down by then)
+IMPACT_GAIN = 20.0  # g per (kg m/s): a 6.5 g nut hitting at 0.5 m/s rings at ~0.07 g
+MIN_IMPACT_SPEED = 0.01  # m/s: below this the object is resting, not hitting
+
+
+@dataclass(frozen=True)
+class Material:
+    name: str
+    mass_kg: float
+    contact_s: float  # contact duration: the force pulse low-passes the modes at ~1/contact_s
+    restitution: float
+
+
+PLASTIC_SPACER = Material("plastic spacer", 0.0012, 4e-4, 0.35)
+METAL_NUT = Material("metallic nut", 0.0065, 4e-5, 0.55)
+
+#: The paper's four box contents: (material, count).
+CONTENTS: dict[str, tuple[Material | None, int]] = {
+    "empty": (None, 0),
+    "1_spacer": (PLASTIC_SPACER, 1),
+    "7_spacers": (PLASTIC_SPACER, 7),
+    "7_nuts": (METAL_NUT, 7),
+}
+
+
+@dataclass
+class Impact:
+    time: float  # s, world time
+    amplitude: float  # g
+    gains: np.ndarray  # per mode
+    phases: np.ndarray
+
+
+class Rattle:
+    """The contents of one box: objects bouncing in a gap between floor and lid, in the box's frame."""
+
+    GAP_M = 0.02
+    G = 9.81
+
+    def __init__(self, content: str, rng: np.random.Generator) -> None:
+        material, count = CONTENTS[content]
+        self.material = material
+        self.rng = rng
+        self.height = np.zeros(count)  # above the floor, m
+        self.speed = np.zeros(count)  # upward, m/s, relative to the box
+        # objects differ a little (shape, where they sit), so seven never bounce in lockstep
+        self.restitution = (material.restitution if material else 0.0) * rng.uniform(0.8, 1.2, count)
+        self.gap = self.GAP_M * rng.uniform(0.85, 1.15, count)
+
+    def step(self, box_accel: float, t: float, dt: float) -> list[Impact]:
+        """Advance dt with the box accelerating upward at box_accel (m/s^2); return impacts."""
+        if self.material is None:
+            return []
+        relative_accel = -self.G - box_accel  # in the box's frame
+        resting = (self.height <= 0) & (self.speed <= 0)
+        # an object on the floor only leaves it when the box drops faster than gravity
+        flying = ~resting | (relative_accel > 0)
+        self.speed[flying] += relative_accel * dt
+        self.height[flying] += self.speed[flying] * dt
+        impacts: list[Impact] = []
+        for i in np.flatnonzero(flying & ((self.height <= 0) | (self.height >= self.gap))):
+            v = abs(self.speed[i])
+            floor = self.height[i] <= 0
+            self.height[i] = 0.0 if floor else self.gap[i]
+            self.speed[i] = (1 if floor else -1) * self.restitution[i] * v
+            if floor and v < MIN_IMPACT_SPEED:
+                self.speed[i] = 0.0  # settles on the floor
+                continue
+            impacts.append(self._impact(t, v))
+        return impacts
+
+    def _impact(self, t: float, speed: float) -> Impact:
+        m = self.material
+        assert m is not None
+        pulse = 1.0 / (1.0 + (MODES_HZ * m.contact_s * 2.0) ** 2)  # half-sine force pulse, low-passed
+        gains = MODE_GAIN * pulse * self.rng.uniform(0.6, 1.0, len(MODES_HZ))
+        amp = IMPACT_GAIN * m.mass_kg * speed * self.rng.lognormal(0.0, 0.25)
+        return Impact(t + self.rng.uniform(0, 2e-4), amp, gains, self.rng.uniform(0, 2 * np.pi, len(MODES_HZ)))
+
+
+class SensorSynth:
+    """Turns impacts and joint speeds into the sensor's samples, block by block, phase-continuously."""
+
+    WHINE_HZ_PER_DEG_S = 22.0  # gear mesh pitch per joint speed
+    WHINE_G_PER_DEG_S = 4e-6
+    MOTOR_NOISE_DENSITY_PER_DEG_S = 1e-15  # g^2/Hz per (deg/s)^2
+
+    def __init__(self, sample_rate: float, seed: int, n_joints: int) -> None:
+        self.fs = float(sample_rate)
+        self.seed = int(seed)
+        self.index = 0  # next sample index
+        self._phase = np.zeros(n_joints)
+        self._active: list[Impact] = []
+        self._modes = MODES_HZ < 0.45 * self.fs
+        self._decay = MODE_Q / (np.pi * MODES_HZ)
+
+    def render(self, n: int, t0: float, joint_speed: np.ndarray, impacts: list[Impact]) -> np.ndarray:
+        """The next n samples (starting at world time t0); joint_speed (deg/s) held over the block."""
+        fs = self.fs
+        x = noise_floor(self.seed, 0, self.index, n, fs)
+        t = t0 + np.arange(n) / fs
+        speed = np.abs(joint_speed)
+        # gear whine: one tone per joint at a pitch proportional to its speed, phase-continuous
+        for j, w in enumerate(speed):
+            f = self.WHINE_HZ_PER_DEG_S * w
+            if w < 1.0 or f >= 0.45 * fs:
+                continue
+            phase = self._phase[j] + 2 * np.pi * f * np.arange(1, n + 1) / fs
+            x += self.WHINE_G_PER_DEG_S * w * (np.sin(phase) + 0.4 * np.sin(2 * phase))
+            self._phase[j] = phase[-1] % (2 * np.pi)
+        density = self.MOTOR_NOISE_DENSITY_PER_DEG_S * float(np.sum(speed ** 2))
+        if density > 0:
+            x += noise_floor(self.seed + 1, 0, self.index, n, fs, density=density)
+        # impacts ring the gripper's modes; rings started in earlier blocks carry on
+        self._active = [i for i in self._active + impacts if i.time + RING_S > t0]
+        for imp in self._active:
+            lo, hi = np.searchsorted(t, [imp.time, imp.time + RING_S])
+            if hi <= lo:
+                continue
+            tt = (t[lo:hi] - imp.time)[:, None]
+            f, g, d, p = MODES_HZ[self._modes], imp.gains[self._modes], self._decay[self._modes], imp.phases[self._modes]
+            x[lo:hi] += imp.amplitude * np.sum(g * np.exp(-tt / d) * np.sin(2 * np.pi * f * tt + p), axis=1)
+        self.index += n
+        return x
