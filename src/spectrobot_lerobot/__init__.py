@@ -5,10 +5,10 @@ Importing this package registers the camera type `spectrobot` with LeRobot (`--r
 LeRobot imports it through the `lerobot_camera_spectrobot` shim.
 """
 
+from . import sim  # registers the simulated robot, teleoperator, env and source
 from .camera import FrameInfo, SpectrobotCamera
 from .config import SpectrobotCameraConfig
 from .dsp import SpectrogramSettings, StreamingSpectrogram, render_spectrogram, spectrogram_psd
-from . import sim  # noqa: E402,I001  (registers the simulated robot, teleoperator, env and source)
 
 __all__ = [
     "FrameInfo",
@@ -17,6 +17,7 @@ __all__ = [
     "SpectrogramSettings",
     "StreamingSpectrogram",
     "render_spectrogram",
+    "sim",
     "spectrogram_psd",
 ]
 __version__ = "0.1.0"

@@ -11,7 +11,6 @@ import json
 import draccus
 import numpy as np
 import pytest
-
 from fake_feetech import FakeFeetechBus
 
 

@@ -64,13 +64,12 @@ def expert_action(ep: Episode | None, now: float, seed: int) -> np.ndarray:
         (bx, by, DROP_Z, OPEN),  # open
         (*HOME_TIP, OPEN),  # return
     ]
-    t = now - ep.start_time
-    for phase, d in enumerate(plan.durations):
-        if t < d:
-            break
-        t -= d
-    else:
-        return _joints(points[-1])
+    ends = np.cumsum(plan.durations)
+    elapsed = now - ep.start_time
+    phase = int(np.searchsorted(ends, elapsed, side="right"))
+    if phase >= len(ends):
+        return _joints(points[-1])  # done: hold at home
+    t = elapsed - (ends[phase - 1] if phase else 0.0)
     u = _ease(t / plan.durations[phase])
     a, b = np.array(points[phase]), np.array(points[phase + 1])
     x, y, z, grip = a + (b - a) * u

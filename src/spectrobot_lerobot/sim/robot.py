@@ -3,9 +3,13 @@
 Six `<joint>.pos` features as on the real SO-101, a rendered `top` camera, and whatever `cameras` are
 configured (the tactile one: `{tactile: {type: spectrobot, source: sim_world}}`).
 
-Episodes: the world puts a new box on the table when the robot is called again after a pause of at
-least `episode_gap_s` (lerobot-record and lerobot-rollout pause to save each episode), or when the
-previous box was delivered and `auto_next_s` passed. Each box's content and fate go to `labels_path`.
+Episodes: the world puts a new box on the table at the first observation after connecting, and at the
+first observation that comes more than `episode_gap_s` after the last action. Inside a control loop that
+gap is one tick (33 ms at 30 fps, however slow the policy, which runs between observation and action);
+between episodes lerobot-record and lerobot-rollout stop to save the episode (video encoding: seconds),
+so each recorded episode holds exactly one box. `auto_next_s` (off by default) also starts a new box once
+the previous one has been released that long, for free-running use. Each box's content and fate are
+appended to `labels_path`.
 """
 
 from __future__ import annotations
@@ -36,8 +40,8 @@ class SpectrobotSimSO101Config(RobotConfig):
     sample_rate: float = 20_000.0  # the gripper sensor's rate; the tactile camera must use the same
     top_height: int = 96
     top_width: int = 128
-    episode_gap_s: float = 2.0  # longer than a slow policy step, shorter than saving an episode
-    auto_next_s: float = 3.0
+    episode_gap_s: float = 0.25  # action -> next observation pause that starts a new box
+    auto_next_s: float | None = None
     labels_path: Path | None = None  # JSON Lines, one object per box (see spectrobot_lerobot.episodes)
 
     def __post_init__(self) -> None:
@@ -58,7 +62,7 @@ class SpectrobotSimSO101(Robot):
         self.world = get_world(config.world, config.seed, config.sample_rate)
         self.cameras = make_cameras_from_configs(config.cameras)
         self._connected = False
-        self._last_call: float | None = None
+        self._last_action: float | None = None
         self._done_since: float | None = None
 
     @cached_property
@@ -92,21 +96,21 @@ class SpectrobotSimSO101(Robot):
         for cam in self.cameras.values():
             cam.connect()
         self._connected = True
-        self._last_call = None
+        self._last_action = None
 
-    def _tick(self) -> None:
-        """Drive the world to now, and start a new box after a pause or a finished one."""
+    def _new_box_if_due(self) -> None:
+        """Start a new box after a pause (or a finished one, with auto_next_s), and drive the world to now."""
         now = time.monotonic()
         ep = self.world.episode
-        paused = self._last_call is None or now - self._last_call >= self.config.episode_gap_s
+        paused = self._last_action is None or now - self._last_action >= self.config.episode_gap_s
         if ep is not None and ep.released and self._done_since is None:
             self._done_since = now
-        finished = self._done_since is not None and now - self._done_since >= self.config.auto_next_s
+        auto = self.config.auto_next_s
+        finished = auto is not None and self._done_since is not None and now - self._done_since >= auto
         if ep is None or paused or finished:
             self._finish_episode()
             self.world.begin_episode()
             self._done_since = None
-        self._last_call = now
         self.world.sync()
 
     def _finish_episode(self) -> None:
@@ -119,7 +123,7 @@ class SpectrobotSimSO101(Robot):
     def get_observation(self) -> dict[str, Any]:
         if not self._connected:
             raise DeviceNotConnectedError(f"{self} is not connected")
-        self._tick()
+        self._new_box_if_due()
         q = self.world.joints()
         obs: dict[str, Any] = {f"{j}.pos": float(v) for j, v in zip(JOINTS, q, strict=True)}
         obs["top"] = self.world.render_top(self.config.top_height, self.config.top_width)
@@ -132,7 +136,8 @@ class SpectrobotSimSO101(Robot):
             raise DeviceNotConnectedError(f"{self} is not connected")
         target = np.array([float(action[f"{j}.pos"]) for j in JOINTS])
         self.world.set_targets(target)
-        self._tick()
+        self.world.sync()
+        self._last_action = time.monotonic()
         return {f"{j}.pos": float(v) for j, v in zip(JOINTS, target, strict=True)}
 
     def disconnect(self) -> None:

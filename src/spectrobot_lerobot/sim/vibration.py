@@ -33,7 +33,7 @@ class Material:
     restitution: float
 
 
-PLASTIC_SPACER = Material("plastic spacer", 0.0012, 4e-4, 0.35)
+PLASTIC_SPACER = Material("plastic spacer", 0.0025, 4e-4, 0.35)
 METAL_NUT = Material("metallic nut", 0.0065, 4e-5, 0.55)
 
 #: The paper's four box contents: (material, count).
@@ -103,8 +103,8 @@ class Rattle:
 class SensorSynth:
     """Turns impacts and joint speeds into the sensor's samples, block by block, phase-continuously."""
 
-    WHINE_HZ_PER_DEG_S = 22.0  # gear mesh pitch per joint speed
-    WHINE_G_PER_DEG_S = 4e-6
+    WHINE_HZ_PER_DEG_S = 8.0  # gear mesh pitch per joint speed: motor noise sits low, mostly < 2 kHz
+    WHINE_G_PER_DEG_S = 1.5e-6
     MOTOR_NOISE_DENSITY_PER_DEG_S = 1e-15  # g^2/Hz per (deg/s)^2
 
     def __init__(self, sample_rate: float, seed: int, n_joints: int) -> None:
@@ -113,7 +113,7 @@ class SensorSynth:
         self.index = 0  # next sample index
         self._phase = np.zeros(n_joints)
         self._active: list[Impact] = []
-        self._modes = MODES_HZ < 0.45 * self.fs
+        self._modes = 0.45 * self.fs > MODES_HZ  # modes the sample rate can represent
         self._decay = MODE_Q / (np.pi * MODES_HZ)
 
     def render(self, n: int, t0: float, joint_speed: np.ndarray, impacts: list[Impact]) -> np.ndarray:
@@ -140,7 +140,8 @@ class SensorSynth:
             if hi <= lo:
                 continue
             tt = (t[lo:hi] - imp.time)[:, None]
-            f, g, d, p = MODES_HZ[self._modes], imp.gains[self._modes], self._decay[self._modes], imp.phases[self._modes]
-            x[lo:hi] += imp.amplitude * np.sum(g * np.exp(-tt / d) * np.sin(2 * np.pi * f * tt + p), axis=1)
+            m = self._modes
+            ring = imp.gains[m] * np.exp(-tt / self._decay[m]) * np.sin(2 * np.pi * MODES_HZ[m] * tt + imp.phases[m])
+            x[lo:hi] += imp.amplitude * np.sum(ring, axis=1)
         self.index += n
         return x

@@ -1,0 +1,32 @@
+# lerobot-record --config_path=configs/record_so101_opendaq.yaml --robot.port=/dev/ttyACM0 --teleop.port=/dev/ttyACM1
+# A real SO-101 (leader/follower) with an IEPE Dragonfly strain sensor on channel AI0 of a Dewesoft IOLITE
+# running an openDAQ server: the paper's reference condition (20 kS/s, n_FFT 512, 0-10 kHz).
+# Adjust `connection`, `channel` and the dB window to your device (spectrobot-find, spectrobot-calibrate).
+robot:
+  type: so101_follower
+  port: /dev/ttyACM0
+  id: follower
+  cameras:
+    tactile:
+      type: spectrobot
+      source: opendaq
+      connection: daq.nd://192.168.1.20
+      channel: AI0
+      sample_rate: 20000
+      n_fft: 512
+      f_max: 10000
+      db_min: -70
+      db_max: 40
+    front: {type: opencv, index_or_path: 0, width: 640, height: 480, fps: 30}
+teleop:
+  type: so101_leader
+  port: /dev/ttyACM1
+  id: leader
+dataset:
+  repo_id: local/shake_sort_so101
+  single_task: "Pick up the box, shake it, and put it in the bin for its content"
+  fps: 30
+  num_episodes: 40
+  episode_time_s: 20
+  reset_time_s: 10
+  push_to_hub: false

@@ -1,0 +1,449 @@
+"""Teensy 4.1 + ADS8688 over USB serial: the ~100 EUR acquisition chain of the paper.
+
+The wire protocol is `docs/teensy-protocol.md` (encoder/decoder in `teensy_protocol.py`); the firmware is
+`firmware/teensy41_ads8688/`. One `TeensySource` is one open serial port; the cameras on its channels
+share it. Their channel set is the union of what they asked for: adding or removing a channel runs STOP,
+CONFIG, START on the device, and the host keeps one sample-index line across such restarts (one index
+per scan, the same for every channel; a restart is a pause, not a gap).
+
+Port I/O is serialised by `_io_lock`. Decoded samples go into a FIFO that only the reader thread empties
+into `_publish`, so blocks reach the cameras in stream order even when a subscribing thread ran the
+commands (and read data frames meanwhile) while the reader waited.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import random
+import threading
+import time
+from collections import deque
+from collections.abc import Hashable, Mapping
+from typing import Any
+
+import numpy as np
+
+from ..errors import SourceConfigError, SourceConnectionError, SourceLostError
+from . import teensy_protocol as tp
+from .base import ChannelInfo, Source, SourceSpec, open_sources
+
+log = logging.getLogger(__name__)
+
+MAX_AGGREGATE_RATE = 500_000.0  # the ADS8688's conversion rate over all channels
+HANDSHAKE_TIMEOUT_S = 2.0
+PROBE_TIMEOUT_S = 0.5
+PJRC_USB_VID = 0x16C0  # Teensy boards; find() probes only these (and SPECTROBOT_TEENSY_PORTS)
+PORTS_ENV = "SPECTROBOT_TEENSY_PORTS"
+INSTALL_HINT = "pip install 'lerobot_camera_spectrobot[teensy]'"
+
+
+def _serial_module() -> Any:
+    try:
+        import serial
+    except ImportError as exc:
+        raise SourceConnectionError(f"source='teensy' needs pyserial: {INSTALL_HINT}") from exc
+    return serial
+
+
+def parse_channel(channel: str | int) -> int:
+    """0..7, or '3', 'ch3', 'AIN3' (any case)."""
+    text = str(channel).strip().lower().removeprefix("ain").removeprefix("ch")
+    if isinstance(channel, int) and not isinstance(channel, bool):
+        text = str(channel)
+    if text.isdigit() and 0 <= int(text) < tp.ADC_CHANNELS:
+        return int(text)
+    raise SourceConfigError(f"channel={channel!r} is invalid for source='teensy': the ADS8688 has channels "
+                            f"0..{tp.ADC_CHANNELS - 1} (also 'ch0'..'ch7' or 'AIN0'..'AIN7')")
+
+
+def range_problem(range_v: Any, unipolar: Any) -> str | None:
+    try:
+        code = tp.range_code(float(range_v), bool(unipolar))
+    except (TypeError, ValueError):
+        code = None
+    if code is not None:
+        return None
+    return (f"range={range_v!r} (unipolar={bool(unipolar)}) is invalid for source='teensy': the ADS8688 "
+            f"allows +-{', +-'.join(f'{r:g}' for r in tp.BIPOLAR_RANGES_V)} V bipolar or "
+            f"0-{', 0-'.join(f'{r:g}' for r in tp.UNIPOLAR_RANGES_V)} V with unipolar=True")
+
+
+class _Link:
+    """One open port plus its decoder: commands with tokens, replies matched by token."""
+
+    def __init__(self, port: str, read_timeout: float) -> None:
+        serial = _serial_module()
+        self.port = port
+        try:
+            # exclusive: a second process on the port (a probe, a viewer) would steal bytes from the stream
+            self.serial = serial.Serial(port, 115200, timeout=read_timeout, write_timeout=1.0, exclusive=True)
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise SourceConnectionError(
+                f"teensy {port!r}: cannot open the serial port ({exc}); is the Teensy plugged in? "
+                "`spectrobot-find` lists the ports that answer") from exc
+        self.decoder = tp.FrameDecoder()
+        self._token = random.getrandbits(31)  # stale replies from an earlier session never match
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):  # closing a vanished port may fail; it is closed either way
+            self.serial.close()
+
+    def read(self) -> list[tp.Frame]:
+        """Frames decoded from what arrived within the read timeout. OSError/SerialException when gone."""
+        ser = self.serial
+        data = ser.read(max(1, ser.in_waiting))
+        if data and ser.in_waiting:
+            data += ser.read(ser.in_waiting)
+        return self.decoder.feed(data) if data else []
+
+    def send(self, command: int, payload: bytes = b"") -> int:
+        self._token = (self._token + 1) & 0x7FFFFFFF
+        self.serial.write(tp.encode_frame(command, payload, counter=self._token))
+        return self._token
+
+
+class TeensySource(Source):
+    """A Teensy 4.1 running firmware/teensy41_ads8688 on one serial port."""
+
+    kind = "teensy"
+    poll_interval_s = 0.02
+
+    # ---- configuration (no I/O) -----------------------------------------------------------------
+    @classmethod
+    def settings_problems(cls, settings: Mapping[str, Any]) -> list[str]:
+        problems = []
+        if not str(settings.get("port", "") or "").strip():
+            problems.append("port='' is invalid for source='teensy': give the Teensy's serial port, e.g. "
+                            "port='/dev/ttyACM0' (`spectrobot-find` lists them)")
+        try:
+            parse_channel(settings.get("channel", 0))
+        except SourceConfigError as exc:
+            problems.append(str(exc))
+        if (msg := range_problem(settings.get("range", 10.24), settings.get("unipolar", False))) is not None:
+            problems.append(msg)
+        fs = settings.get("sample_rate", 0)
+        if not isinstance(fs, int | float) or not 0 < fs <= MAX_AGGREGATE_RATE:
+            problems.append(f"sample_rate={fs!r} is invalid for source='teensy': the ADS8688 converts at most "
+                            f"{MAX_AGGREGATE_RATE:g} S/s over all channels, so 0 < sample_rate <= "
+                            f"{MAX_AGGREGATE_RATE:g} / (number of channels in use)")
+        return problems
+
+    @classmethod
+    def spec_for(cls, settings: Mapping[str, Any]) -> tuple[SourceSpec, str | int, dict[str, Any]]:
+        spec = SourceSpec("teensy", str(settings["port"]), {"sample_rate": float(settings["sample_rate"])})
+        options = {"range": float(settings.get("range", 10.24)), "unipolar": bool(settings.get("unipolar", False))}
+        return spec, settings.get("channel", 0), options
+
+    # ---- lifecycle --------------------------------------------------------------------------------
+    def __init__(self, spec: SourceSpec) -> None:
+        super().__init__(spec)
+        self.port = spec.address
+        self.requested_rate = float(spec.options["sample_rate"])
+        self.sample_rate = self.requested_rate
+        self.hello: tp.Hello | None = None
+        self._link: _Link | None = None
+        self._io_lock = threading.RLock()
+        self._channels: dict[int, int] = {}  # channel -> range code, what the device streams
+        self._replies: dict[int, tp.Reply] = {}
+        self._expected: set[int] = set()  # tokens of our commands still unanswered
+        self._blocks: deque[tuple[int, int, np.ndarray]] = deque()  # (host index, mask, codes) to publish
+        self._streaming = False
+        self._offset = 0  # host index of the current stream's scan 0
+        self._next_scan = 0  # device index expected next
+        self._next_counter = 0
+        self._counts = {"device_overflows": 0, "lost_samples": 0, "dropped_frames": 0, "stale_frames": 0,
+                        "restarts": 0}
+        self._lost_error: SourceLostError | None = None
+        self._last_decoder_stats: dict[str, int | None] = {}  # kept when the link closes
+
+    @property
+    def stats(self) -> dict[str, Any]:
+        """Link counters for frame info: frames, bytes, crc_errors, resyncs, skipped_bytes, foreign_frames,
+        device_overflows, lost_samples (scans lost, per channel), dropped_frames, stale_frames, restarts,
+        and stream_start_index (the host index of the current device stream's scan 0)."""
+        link = self._link  # no lock: a frame-rate caller must not wait for the reader's serial read
+        decoder = link.decoder.stats.as_dict() if link else dict(self._last_decoder_stats)
+        return {**decoder, **self._counts, "sample_rate": self.sample_rate, "stream_start_index": self._offset,
+                "channels": sorted(self._channels), "connected": link is not None}
+
+    def _connect(self) -> None:
+        link = _Link(self.port, self.poll_interval_s)
+        self._link = link
+        try:
+            self.hello = self._handshake()
+        except SourceLostError as exc:  # the port died during the handshake: still a failure to connect
+            link.close()
+            self._link = None
+            raise SourceConnectionError(str(exc)) from exc
+        except BaseException:
+            link.close()
+            self._link = None
+            raise
+
+    def _handshake(self) -> tp.Hello:
+        hello = tp.parse_hello(self._command(tp.HELLO).body)
+        if hello.protocol_version != tp.PROTOCOL_VERSION:
+            raise self._version_error(hello.protocol_version)
+        self._command(tp.STOP)
+        result = self._configure(0)  # learns the exact achieved rate before any camera asks
+        self.sample_rate = result.sample_rate
+        return hello
+
+    def _disconnect(self) -> None:
+        with self._io_lock:
+            if self._link is None:
+                return
+            try:
+                self._command(tp.STOP, timeout=0.5)
+            except Exception as exc:  # a vanished device cannot be stopped; closing is all that is left
+                log.debug("teensy %s: STOP on disconnect failed: %s", self.port, exc)
+            link, self._link = self._link, None
+            if link is not None:
+                self._last_decoder_stats = link.decoder.stats.as_dict()
+                link.close()
+
+    # ---- channels -----------------------------------------------------------------------------------
+    def _add_channel(self, channel: str | int, options: Mapping[str, Any]) -> ChannelInfo:
+        ch = parse_channel(channel)
+        range_v, unipolar = options.get("range", 10.24), options.get("unipolar", False)
+        if (msg := range_problem(range_v, unipolar)) is not None:
+            raise SourceConfigError(msg)
+        code = tp.range_code(float(range_v), bool(unipolar))
+        assert code is not None
+        with self._io_lock:
+            if ch in self._channels and self._channels[ch] != code:
+                raise SourceConfigError(
+                    f"teensy {self.port!r} channel {ch} already streams with range code {self._channels[ch]:#04x}; "
+                    f"a second camera asked for range={range_v!r} unipolar={unipolar}: cameras on one channel "
+                    "must agree on its range")
+            if ch not in self._channels:
+                wanted = {**self._channels, ch: code}
+                self._check_aggregate(wanted)
+                self._restart(wanted)
+        return ChannelInfo(key=ch, name=f"AIN{ch}", sample_rate=self.sample_rate, unit="V")
+
+    def _remove_channel(self, key: Hashable) -> None:
+        with self._io_lock:
+            wanted = {ch: code for ch, code in self._channels.items() if ch != key}
+            if self._link is None:  # lost: nothing to tell the device
+                self._channels = wanted
+                return
+            try:
+                self._restart(wanted)
+            except Exception as exc:  # the device may be gone; the camera is leaving anyway
+                log.warning("teensy %s: could not drop channel %s: %s", self.port, key, exc)
+
+    def _check_aggregate(self, wanted: Mapping[int, int]) -> None:
+        limit = float(self.hello.max_aggregate_rate) if self.hello else MAX_AGGREGATE_RATE
+        if len(wanted) * self.sample_rate > limit:
+            raise SourceConfigError(
+                f"teensy {self.port!r}: channels {sorted(wanted)} at {self.sample_rate:g} S/s need "
+                f"{len(wanted) * self.sample_rate:g} S/s; the ADS8688 converts at most {limit:g} S/s over all "
+                f"channels: {_fewer_channels(limit, self.sample_rate)}")
+
+    def _restart(self, wanted: Mapping[int, int]) -> None:
+        """STOP, CONFIG the channel set, START (nothing to start when no channel is left)."""
+        if self._link is None:
+            raise self._lost_error or SourceLostError(f"teensy {self.port!r} is not connected")
+        old = dict(self._channels)
+        self._command(tp.STOP)
+        try:
+            self._channels = dict(wanted)
+            if wanted:
+                mask = sum(1 << ch for ch in wanted)
+                result = self._configure(mask)
+                if result.sample_rate != self.sample_rate:
+                    raise SourceConfigError(f"teensy {self.port!r}: the device changed its rate from "
+                                            f"{self.sample_rate:g} to {result.sample_rate:g} S/s")
+                self._command(tp.START)
+                self._counts["restarts"] += 1
+        except SourceConfigError:
+            self._channels = old
+            if old:  # put the other cameras' stream back as it was
+                try:
+                    self._configure(sum(1 << ch for ch in old))
+                    self._command(tp.START)
+                except Exception as exc:
+                    log.warning("teensy %s: could not restore channels %s: %s", self.port, sorted(old), exc)
+            raise
+
+    def _configure(self, mask: int) -> tp.ConfigResult:
+        reply = self._command(tp.CONFIG, tp.pack_config(mask, self._channels, self.requested_rate), check=False)
+        if not reply.ok:
+            raise SourceConfigError(
+                f"teensy {self.port!r} rejected CONFIG (channels {tp.channels_of(mask)}, "
+                f"sample_rate={self.requested_rate:g}): {reply.reason}")
+        return tp.parse_config_result(reply.body)
+
+    # ---- commands -----------------------------------------------------------------------------------
+    def _command(self, command: int, payload: bytes = b"", timeout: float = HANDSHAKE_TIMEOUT_S,
+                 check: bool = True) -> tp.Reply:
+        """Send a command and wait for its reply, decoding (and queueing) data frames meanwhile."""
+        name = tp.COMMAND_NAMES.get(command, hex(command))
+        with self._io_lock:
+            link = self._link
+            if link is None:
+                raise self._lost_error or SourceConnectionError(f"teensy {self.port!r} is not open")
+            try:
+                token = link.send(command, payload)
+                self._expected.add(token)
+                try:
+                    self._await_reply(link, token, name, timeout)
+                finally:
+                    self._expected.discard(token)
+            except (OSError, _serial_module().SerialException) as exc:
+                raise self._lost(exc) from exc
+            reply = self._replies.pop(token)
+        if check and not reply.ok:
+            raise SourceConfigError(f"teensy {self.port!r} refused {name}: {reply.reason}")
+        return reply
+
+    def _await_reply(self, link: _Link, token: int, name: str, timeout: float) -> None:
+        foreign_before = link.decoder.stats.foreign_frames
+        deadline = time.monotonic() + timeout
+        while token not in self._replies:
+            if link.decoder.stats.foreign_frames > foreign_before:
+                raise self._version_error(link.decoder.stats.foreign_version)
+            if time.monotonic() > deadline:
+                raise SourceConnectionError(
+                    f"teensy {self.port!r}: no answer to {name} within {timeout:g} s; is this a Teensy "
+                    "running firmware/teensy41_ads8688 (check with `spectrobot-find`)?")
+            self._handle(link.read())
+
+    def _version_error(self, version: int | None) -> SourceConnectionError:
+        return SourceConnectionError(
+            f"teensy {self.port!r} speaks protocol version {version}, this host speaks version "
+            f"{tp.PROTOCOL_VERSION}: flash firmware/teensy41_ads8688 from this package's version")
+
+    # ---- the byte stream -------------------------------------------------------------------------------
+    def _handle(self, frames: list[tp.Frame]) -> None:
+        """In stream order: replies are stored by token, data frames become queued blocks."""
+        for frame in frames:
+            if frame.msg_type == tp.DATA:
+                self._on_data(frame)
+            elif frame.msg_type & tp.REPLY and frame.counter in self._expected:
+                reply = frame.reply()
+                self._replies[frame.counter] = reply
+                self._on_reply(reply)
+
+    def _on_reply(self, reply: tp.Reply) -> None:
+        if reply.command in (tp.STOP, tp.CONFIG):
+            self._streaming = False  # CONFIG stops the device too
+        elif reply.command == tp.START and reply.ok:
+            self._offset += self._next_scan  # the new stream continues the index line
+            self._next_scan = 0
+            self._next_counter = 0
+            self._streaming = True
+
+    def _on_data(self, frame: tp.Frame) -> None:
+        if not self._streaming or frame.first_index < self._next_scan:
+            self._counts["stale_frames"] += 1  # from before our START (an earlier session)
+            return
+        self._counts["lost_samples"] += frame.first_index - self._next_scan
+        self._counts["dropped_frames"] += max(0, frame.counter - self._next_counter)
+        if frame.flags & tp.FLAG_OVERFLOW:
+            self._counts["device_overflows"] += 1
+        self._next_scan = frame.first_index + frame.scans
+        self._next_counter = frame.counter + 1
+        self._blocks.append((self._offset + frame.first_index, frame.channel_mask, frame.codes()))
+
+    def _poll(self) -> None:
+        with self._io_lock:
+            link = self._link
+            if link is None:
+                raise self._lost_error or SourceLostError(f"teensy {self.port!r} is not connected")
+            try:
+                self._handle(link.read())
+            except (OSError, _serial_module().SerialException, TypeError) as exc:
+                raise self._lost(exc) from exc
+            blocks = list(self._blocks)
+            self._blocks.clear()
+            codes = dict(self._channels)
+        for first, mask, data in _merge_runs(blocks):
+            for column, ch in enumerate(tp.channels_of(mask)):
+                if ch in codes:
+                    self._publish(ch, tp.codes_to_volts(data[:, column], codes[ch]), first, first / self.sample_rate,
+                                  self.sample_rate)
+
+    def _lost(self, exc: BaseException) -> SourceLostError:
+        """Close the vanished port; every later poll reports the loss until the camera reconnects."""
+        link, self._link = self._link, None
+        if link is not None:
+            self._last_decoder_stats = link.decoder.stats.as_dict()
+            link.close()
+        self._streaming = False
+        self._lost_error = SourceLostError(
+            f"teensy {self.port!r}: the device stopped answering ({exc}); unplugged? Reconnect the camera "
+            "after plugging it back in")
+        return self._lost_error
+
+    # ---- discovery ---------------------------------------------------------------------------------------
+    @classmethod
+    def probe(cls, port: str, timeout: float = PROBE_TIMEOUT_S) -> tp.Hello | None:
+        """The HELLO reply of the device on `port`, or None if nothing there speaks this protocol."""
+        try:
+            link = _Link(port, 0.02)
+        except SourceConnectionError:
+            return None
+        try:
+            token = link.send(tp.HELLO)
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline:
+                for frame in link.read():
+                    if frame.msg_type == tp.REPLY | tp.HELLO and frame.counter == token:
+                        reply = frame.reply()
+                        return tp.parse_hello(reply.body) if reply.ok else None
+        except Exception as exc:  # anything odd on a port means "not ours"
+            log.debug("teensy probe of %s: %s", port, exc)
+        finally:
+            link.close()
+        return None
+
+    @classmethod
+    def candidate_ports(cls) -> list[str]:
+        """PJRC (Teensy) USB serial ports plus those in $SPECTROBOT_TEENSY_PORTS. Other ports are never
+        written to: a motor bus would not like our HELLO."""
+        ports = [p for p in os.environ.get(PORTS_ENV, "").split(",") if p.strip()]
+        try:
+            from serial.tools import list_ports
+        except ImportError:
+            return ports
+        ports += [p.device for p in list_ports.comports() if p.vid == PJRC_USB_VID and p.device not in ports]
+        return ports
+
+    @classmethod
+    def find(cls) -> list[dict[str, Any]]:
+        busy = {address for kind, address in open_sources() if kind == cls.kind}
+        found = []
+        for port in cls.candidate_ports():
+            if port in busy:
+                continue
+            hello = cls.probe(port)
+            if hello is None:
+                continue
+            for ch in range(hello.adc_channels):
+                found.append({
+                    "type": "spectrobot", "source": "teensy", "id": f"teensy:{port}:AIN{ch}",
+                    "name": f"{hello.device_model} {hello.adc_model} AIN{ch} on {port} (firmware {hello.firmware})",
+                    "config": {"type": "spectrobot", "source": "teensy", "port": port, "channel": ch}})
+        return found
+
+
+def _fewer_channels(limit: float, rate: float) -> str:
+    most = int(limit // rate)
+    return f"use at most {most} channels or a lower sample_rate" if most else "use a lower sample_rate"
+
+
+def _merge_runs(blocks: list[tuple[int, int, np.ndarray]]) -> list[tuple[int, int, np.ndarray]]:
+    """Joins consecutive frames with contiguous indices and the same channels into one block each."""
+    runs: list[tuple[int, int, list[np.ndarray]]] = []
+    end = None
+    for first, mask, codes in blocks:
+        if runs and first == end and mask == runs[-1][1]:
+            runs[-1][2].append(codes)
+        else:
+            runs.append((first, mask, [codes]))
+        end = first + len(codes)
+    return [(first, mask, parts[0] if len(parts) == 1 else np.concatenate(parts)) for first, mask, parts in runs]

@@ -1,0 +1,62 @@
+"""The gym env for lerobot-eval: gymnasium's own checker, LeRobot's features, the expert succeeds."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from lerobot.envs.utils import env_to_policy_features, preprocess_observation
+
+from spectrobot_lerobot.episodes import read_episodes
+from spectrobot_lerobot.sim import ShakeSortEnv, ShakeSortEnvConfig
+from spectrobot_lerobot.sim.expert import expert_action
+
+
+def test_gymnasium_env_checker_passes():
+    env = ShakeSortEnv()
+    check_env(env, skip_render_check=False)
+    env.close()
+
+
+def test_observations_match_the_recorded_dataset_features():
+    cfg = ShakeSortEnvConfig()
+    features = env_to_policy_features(cfg)
+    assert features["observation.images.tactile"].shape == (3, 224, 224)
+    assert features["observation.images.top"].shape == (3, 96, 128)
+    assert features["observation.state"].shape == (6,)
+    env = gym.make(cfg.gym_id, **cfg.gym_kwargs)
+    obs, _ = env.reset(seed=0)
+    batch = preprocess_observation({k: (np.stack([v]) if k == "agent_pos" else {n: np.stack([i]) for n, i in v.items()})
+                                    for k, v in obs.items()})
+    assert set(batch) == {"observation.images.top", "observation.images.tactile", "observation.state"}
+    env.close()
+
+
+def test_expert_succeeds_and_episodes_are_labelled(tmp_path):
+    labels = tmp_path / "spectrobot_episodes.jsonl"
+    env = ShakeSortEnv(labels_path=str(labels), episode_length=400)
+    for seed in range(4):
+        env.reset(seed=seed)
+        info = {}
+        for _ in range(400):
+            _, reward, terminated, _, info = env.step(expert_action(env.episode, env.world.time, 0))
+            if terminated:
+                break
+        assert info["is_success"] and reward == 1.0
+    env.close()
+    got = read_episodes([labels])
+    assert [e.episode for e in got] == [0, 1, 2, 3] and all(e.success for e in got)
+    assert sorted(e.true for e in got) == sorted(["empty", "1_spacer", "7_spacers", "7_nuts"])
+
+
+def test_first_tactile_frame_has_a_full_history_like_the_recording():
+    env = ShakeSortEnv()
+    obs, _ = env.reset(seed=0)
+    assert (obs["pixels"]["tactile"][:, :, 0].max(axis=0) > 0).all()
+    env.close()
+
+
+def test_bad_tactile_settings_fail_at_configuration():
+    with pytest.raises(ValueError, match="n_fft"):
+        ShakeSortEnvConfig(tactile={"n_fft": 100})
