@@ -19,7 +19,7 @@ from lerobot.configs.video import RGBEncoderConfig
 from lerobot.datasets.video_utils import decode_video_frames, encode_video_frames
 from PIL import Image
 
-from spectrobot_lerobot.sim import ShakeSortEnv
+from spectrobot_lerobot.sim.env import ShakeSortEnv
 from spectrobot_lerobot.sim.expert import expert_action
 
 FPS = 30

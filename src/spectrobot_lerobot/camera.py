@@ -26,6 +26,19 @@ log = logging.getLogger(__name__)
 
 RATE_TOLERANCE = 1e-3  # 0.1 %: beyond it the image's frequency axis would be visibly wrong
 FIRST_FRAME_TIMEOUT_S = 1.0
+VOLTS = "V"
+
+
+def sample_scaling(config: SpectrobotCameraConfig, source_unit: str) -> tuple[float | None, str]:
+    """(divisor, unit of the image) for samples in `source_unit`. The `sensitivity` (V per unit) converts
+    only a voltage stream: a source already in a physical unit (the simulated g, an openDAQ channel with
+    its own scaling) is shown as it is, so a preset never rescales it twice."""
+    if config.sensitivity is not None and source_unit == VOLTS:
+        return float(config.sensitivity), config.unit or f"{VOLTS}/{config.sensitivity:g}"
+    if config.sensitivity is not None and config.unit and source_unit != config.unit:
+        log.warning("spectrobot: the source delivers %r, not volts; sensitivity=%g is not applied and the "
+                    "image is in %r", source_unit, config.sensitivity, source_unit)
+    return None, source_unit
 
 
 @dataclass(frozen=True)
@@ -38,6 +51,7 @@ class FrameInfo:
     device_time: float  # device clock (s) at that sample
     lost_samples: int  # samples missing from the stream since connect() (drawn black)
     discontinuities: int  # times the device restarted its sample count (image started afresh)
+    source_stats: dict[str, Any] | None = None  # the backend's link counters, where it keeps them (Teensy)
 
 
 class SpectrobotCamera(Camera):
@@ -58,6 +72,11 @@ class SpectrobotCamera(Camera):
         self._info: FrameInfo | None = None
         self._consumed = 0
         self._error: BaseException | None = None
+        self._scale: float | None = None  # samples are divided by it (volts -> the sensor's unit)
+        self.unit: str | None = config.unit  # the image's physical unit, known once connected
+        # the blank ablation: everything runs as in training, only the published image is constant
+        shape = (self.settings.height, self.settings.width, 3)
+        self._blank = np.full(shape, config.blank_level, dtype=np.uint8) if config.blank else None
 
     def __str__(self) -> str:
         return f"SpectrobotCamera({self.spec.kind} {self.spec.address}, channel {self.channel!r})"
@@ -77,6 +96,7 @@ class SpectrobotCamera(Camera):
         except BaseException:
             release_source(source)
             raise
+        self._scale, self.unit = sample_scaling(self.config, sub.unit)
         self._source, self._sub = source, sub
         self._engine = StreamingSpectrogram(self.settings)
         self._lost_before_reset = 0
@@ -141,6 +161,8 @@ class SpectrobotCamera(Camera):
             self._stop.wait(delay)
 
     def _push(self, data: np.ndarray, first_index: int) -> None:
+        if self._scale is not None:
+            data = data / self._scale
         try:
             self._engine.push(data, first_index)
         except ValueError:  # the device restarted its count: a new stream, a fresh image
@@ -160,8 +182,9 @@ class SpectrobotCamera(Camera):
             device_time=newest.device_time + (len(newest.data) - 1) / newest.sample_rate,
             lost_samples=self._lost_before_reset + s.lost_samples,
             discontinuities=self._discontinuities,
+            source_stats=dict(stats) if (stats := getattr(self._source, "stats", None)) else None,
         )
-        image = s.image()
+        image = s.image() if self._blank is None else self._blank.copy()
         with self._cond:
             self._frame, self._info, self._error = image, info, None
             self._cond.notify_all()

@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 from lerobot.envs.utils import env_to_policy_features, preprocess_observation
 
 from spectrobot_lerobot.episodes import read_episodes
-from spectrobot_lerobot.sim import ShakeSortEnv, ShakeSortEnvConfig
+from spectrobot_lerobot.sim.env import ShakeSortEnv, ShakeSortEnvConfig
 from spectrobot_lerobot.sim.expert import expert_action
 
 

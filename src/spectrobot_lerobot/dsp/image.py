@@ -2,8 +2,9 @@
 
 Per column: 10*log10(PSD) (floored at `PSD_FLOOR`), band bins area-averaged onto `height` rows in the dB
 domain (linear frequency axis, lowest frequency at the bottom), then the fixed window [db_min, db_max]
-mapped linearly onto 0..255, clipped, rounded half to even. The image step runs in float32 (1e-5 dB). Missing data (NaN) is black. No per-frame
-normalisation, so a vibration gives the same pixel in every episode.
+mapped linearly onto 0..255, clipped, rounded half to even; the image step runs in float32 (1e-5 dB).
+Missing data (NaN) is black. No per-frame normalisation, so a vibration gives the same pixel in every
+episode.
 
 Only elementwise numpy operations are used, so a column's pixels do not depend on how many columns are
 converted at once: the streaming engine and the offline renderer agree byte for byte.

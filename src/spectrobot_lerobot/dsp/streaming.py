@@ -77,11 +77,17 @@ class StreamingSpectrogram:
         self._tail_start = resume
 
     def _write_black(self, count: int) -> None:
-        count = min(count, self.settings.width)
-        w = self.settings.width
-        slots = (self._pos + np.arange(count)) % w
-        self._ring[:, :, slots] = 0
-        self._ring[:, :, slots + w] = 0
+        self._write(np.zeros((self.channels, self.settings.height, min(count, self.settings.width), 1), np.uint8))
+
+    def _write(self, pixels: np.ndarray) -> None:
+        """Append columns (channels, height, count, 1) at the ring's write position, twice (see reset)."""
+        w, count = self.settings.width, pixels.shape[2]
+        first = min(count, w - self._pos)  # up to the end of the first copy, the rest wraps to slot 0
+        for start, part in ((self._pos, pixels[:, :, :first]), (0, pixels[:, :, first:])):
+            n = part.shape[2]
+            if n:
+                self._ring[:, :, start:start + n] = part
+                self._ring[:, :, start + w:start + w + n] = part
         self._pos = (self._pos + count) % w
 
     def _compute(self) -> int:
@@ -94,11 +100,7 @@ class StreamingSpectrogram:
             offset = first * s.hop - self._tail_start
             segs = column_segments(self._tail[:, offset:], s, 0, count).reshape(-1, s.n_fft)
             pixels = self._imager.columns(psd_columns(segs, s))  # (height, channels*count)
-            pixels = pixels.reshape(s.height, self.channels, count).transpose(1, 0, 2)[..., None]
-            slots = (self._pos + np.arange(count)) % s.width
-            self._ring[:, :, slots] = pixels
-            self._ring[:, :, slots + s.width] = pixels
-            self._pos = (self._pos + count) % s.width
+            self._write(pixels.reshape(s.height, self.channels, count).transpose(1, 0, 2)[..., None])
             self.columns_done += count
             self._next_col = last + 1
         else:

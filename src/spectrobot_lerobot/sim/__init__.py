@@ -1,11 +1,12 @@
 """The simulated SO-101 shake-sort world: robot, teleoperator (scripted expert) and gym env.
 
-Importing this registers `spectrobot_sim_so101`, `spectrobot_sim_expert`, `spectrobot_shake_sort` and the
-tactile source `sim_world` (see docs/simulation.md).
+Importing this registers `spectrobot_sim_so101`, `spectrobot_sim_expert` and the tactile source
+`sim_world`; the env `spectrobot_shake_sort` registers when `sim.env` is imported, which LeRobot's plugin
+discovery does through the `lerobot_camera_spectrobot` shim (it pulls in gymnasium and LeRobot's env
+machinery, 3 s, which the package's own tools don't need). See docs/simulation.md.
 """
 
 from ..sources.base import register_source_type
-from .env import ShakeSortEnv, ShakeSortEnvConfig
 from .robot import SpectrobotSimSO101, SpectrobotSimSO101Config
 from .teleop import SpectrobotSimExpert, SpectrobotSimExpertConfig
 from .world import CLASSES, World, get_world
@@ -15,8 +16,6 @@ register_source_type("sim_world", SimWorldSource)
 
 __all__ = [
     "CLASSES",
-    "ShakeSortEnv",
-    "ShakeSortEnvConfig",
     "SimWorldSource",
     "SpectrobotSimExpert",
     "SpectrobotSimExpertConfig",

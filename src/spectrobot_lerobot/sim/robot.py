@@ -14,6 +14,7 @@ appended to `labels_path`.
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -30,6 +31,8 @@ from ..episodes import write_episode
 from ..errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
 from .world import JOINTS, drop_world, get_world
 
+log = logging.getLogger(__name__)
+
 
 @RobotConfig.register_subclass("spectrobot_sim_so101")
 @dataclass(kw_only=True)
@@ -40,7 +43,7 @@ class SpectrobotSimSO101Config(RobotConfig):
     sample_rate: float = 20_000.0  # the gripper sensor's rate; the tactile camera must use the same
     top_height: int = 96
     top_width: int = 128
-    episode_gap_s: float = 0.25  # action -> next observation pause that starts a new box
+    episode_gap_s: float = 0.75  # action -> next observation pause that starts a new box (saving: ~2 s)
     auto_next_s: float | None = None
     labels_path: Path | None = None  # JSON Lines, one object per box (see spectrobot_lerobot.episodes)
 
@@ -102,7 +105,10 @@ class SpectrobotSimSO101(Robot):
         """Start a new box after a pause (or a finished one, with auto_next_s), and drive the world to now."""
         now = time.monotonic()
         ep = self.world.episode
-        paused = self._last_action is None or now - self._last_action >= self.config.episode_gap_s
+        pause = None if self._last_action is None else now - self._last_action
+        if pause is not None and pause > 0.1:
+            log.info("%s: %.2f s between the last action and this observation", self, pause)
+        paused = pause is None or pause >= self.config.episode_gap_s
         if ep is not None and ep.released and self._done_since is None:
             self._done_since = now
         auto = self.config.auto_next_s

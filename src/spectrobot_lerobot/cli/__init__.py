@@ -1,0 +1,1 @@
+"""The researcher's console scripts: spectrobot-find, -view, -calibrate, -report (docs/toolkit.md)."""

@@ -1,0 +1,95 @@
+"""spectrobot-report on label files with known counts: scipy's Wilson intervals, confusion, figure."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import pytest
+from scipy.stats import binomtest
+
+from spectrobot_lerobot.cli.report import BAR_BASE, BAR_COLOR, BAR_TOP, main
+from spectrobot_lerobot.episodes import CONTENT_CLASSES, EPISODES_FILENAME, read_episodes, write_episode
+
+from .conftest import run_main, run_script
+
+# per condition: (true, chosen) -> count; 20 episodes per class as in the paper
+PLAN = {
+    "dragonfly": {("empty", "empty"): 19, ("empty", None): 1, ("1_spacer", "1_spacer"): 14,
+                  ("1_spacer", "7_spacers"): 6, ("7_spacers", "7_spacers"): 15, ("7_spacers", "7_nuts"): 3,
+                  ("7_spacers", None): 2, ("7_nuts", "7_nuts"): 12, ("7_nuts", "7_spacers"): 8},
+    "blank": {("empty", None): 20, ("1_spacer", None): 20, ("7_spacers", "empty"): 1, ("7_spacers", None): 19,
+              ("7_nuts", None): 20},
+}
+
+
+def write_plan(root):
+    for condition, plan in PLAN.items():
+        episode = 0
+        successes = []
+        for (true, chosen), n in plan.items():
+            for _ in range(n):
+                successes.append(write_episode(root / condition, episode, true, chosen).success)
+                episode += 1
+        eval_info = {"per_task": [{"task_group": "shake_sort", "task_id": 0, "metrics": {"successes": successes}}]}
+        (root / condition / "eval_info.json").write_text(json.dumps(eval_info))
+
+
+def test_labels_round_trip_and_bad_lines_name_file_and_line(tmp_path):
+    write_episode(tmp_path, 0, "7_nuts", None, condition="x")
+    write_episode(tmp_path, 1, "empty", "empty")
+    labels = read_episodes(tmp_path)
+    assert [(e.true, e.chosen, e.success, e.condition) for e in labels] == [
+        ("7_nuts", None, False, "x"), ("empty", "empty", True, tmp_path.name)]
+    with (tmp_path / EPISODES_FILENAME).open("a") as f:
+        f.write('{"episode": 2, "true": "nuts", "chosen": null, "success": false}\n')
+    with pytest.raises(ValueError, match=rf"{EPISODES_FILENAME}:3: true='nuts' is invalid"):
+        read_episodes(tmp_path)
+    with pytest.raises(ValueError, match="success=true"):
+        write_episode(tmp_path, 3, "empty", "7_nuts", success=True)
+
+
+def test_report_matches_scipy_counts_grasp_failures_and_draws_the_bars(tmp_path):
+    write_plan(tmp_path / "runs")
+    result = run_script("spectrobot-report", str(tmp_path / "runs"), "--out", str(tmp_path / "out"))
+    assert result.returncode == 0, result.stderr
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    conds = {c["condition"]: c for c in report["conditions"]}
+    assert set(conds) == set(PLAN)
+    for name, plan in PLAN.items():
+        c = conds[name]
+        n = sum(plan.values())
+        k = sum(v for (t, ch), v in plan.items() if t == ch)
+        ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+        assert (c["episodes"], c["successes"]) == (n, k)
+        assert (c["ci_low"], c["ci_high"]) == (ci.low, ci.high)
+        assert c["grasp_failures"] == sum(v for (_, ch), v in plan.items() if ch is None)
+        expected = [[plan.get((t, ch), 0) for ch in CONTENT_CLASSES] for t in CONTENT_CLASSES]
+        assert c["confusion"]["counts"] == expected  # delivered episodes only
+        assert c["delivered"] == n - c["grasp_failures"]
+        assert f"{100 * k / n:5.1f}%" in result.stdout
+    assert conds["dragonfly"]["per_class"]["7_nuts"]["successes"] == 12
+    assert all(check["agrees"] for check in report["eval_info_checks"]) and not report["warnings"]
+
+    img = cv2.imread(str(tmp_path / "out" / "report.png"))
+    assert img is not None and img.shape[1] >= 720
+    bars = {b["condition"]: b for b in report["plot"]["bars"]}
+    assert bars["blank"]["top"] == bars["blank"]["base"] == BAR_BASE  # 0 successes: no bar
+    bar = bars["dragonfly"]
+    assert bar["base"] - bar["top"] == round(conds["dragonfly"]["success_rate"] * (BAR_BASE - BAR_TOP))
+    inside = img[bar["top"] + 2:bar["base"] - 1, bar["x"] - bar["half_width"] + 2]
+    assert (inside == BAR_COLOR).all()
+
+
+def test_a_disagreeing_eval_info_is_reported(tmp_path, capsys):
+    write_plan(tmp_path)
+    (tmp_path / "blank" / "eval_info.json").write_text(json.dumps({"per_episode": [{"success": True}] * 80}))
+    assert run_main(main, [str(tmp_path / "blank" / EPISODES_FILENAME), "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "labels disagree" in out and "80/80 in eval_info.json" in out
+    assert json.loads((tmp_path / "report.json").read_text())["warnings"]
+
+
+def test_no_labels_is_a_usage_error(tmp_path, capsys):
+    assert run_main(main, [str(tmp_path)]) == 2
+    assert f"no {EPISODES_FILENAME}" in capsys.readouterr().err
