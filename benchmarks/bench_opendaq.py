@@ -4,8 +4,21 @@
 
 Starts `tests/opendaq/server.py` (the openDAQ reference device with N channels), connects N
 SpectrobotCameras to it over daq.nd://127.0.0.1 and reads every camera at its frame rate, as a
-LeRobot loop would. Prints samples received vs expected, samples lost, this client's CPU in % of one
-core (openDAQ's native threads and the spectrograms included) and its memory growth after warm-up.
+LeRobot loop would. After a 10 s warm-up (connections up, the first gen-2 GC and numpy's FFT caches
+done: RSS is flat from about 6 s on) it measures, over `--duration`:
+
+- samples: received = growth of each frame's newest stream index minus the samples lost, i.e. what
+  reached the spectrograms, counted on the device's own sample counter. Expected = what the device
+  produced over the same frames (rate x device-clock span), so received/expected is 100 % minus
+  losses. The wall-clock span is printed beside it: the two differ only by the change of latency
+  (wall clock - device time of a frame's newest sample, meaningful because the reference server's
+  clock is this machine's), which shows whether the client kept up.
+- CPU of the whole client process (openDAQ's native threads and the spectrograms included), in % of
+  one core, and per thread group.
+- memory: RSS growth, and growth of the bytes malloc has handed out (glibc). After a scheduling stall
+  on a loaded machine glibc keeps the heap that held the backlog (RSS steps up, in-use does not): the
+  second figure tells such a high-water mark from a leak.
+
 Floors: 0 lost, < 20 MB growth over 60 s, < 30 % of one core. openDAQ's discovery must not leave the
 machine, so the script re-runs itself in a private network namespace (unshare -rn) when needed.
 """
@@ -13,6 +26,8 @@ machine, so the script re-runs itself in a private network namespace (unshare -r
 from __future__ import annotations
 
 import argparse
+import collections
+import ctypes
 import os
 import resource
 import subprocess
@@ -45,6 +60,56 @@ def rss_mb() -> float:
 def cpu_s() -> float:
     usage = resource.getrusage(resource.RUSAGE_SELF)
     return usage.ru_utime + usage.ru_stime
+
+
+class _MallInfo2(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_size_t) for name in (
+        "arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks", "fordblks", "keepcost")]
+
+
+def heap_in_use_mb() -> float | None:
+    """Bytes malloc has handed out and not got back (glibc >= 2.33), or None elsewhere."""
+    try:
+        mallinfo2 = ctypes.CDLL(None).mallinfo2
+    except (OSError, AttributeError):
+        return None
+    mallinfo2.restype = _MallInfo2
+    info = mallinfo2()
+    return (info.uordblks + info.hblkhd) / 1e6
+
+
+def thread_cpu_s() -> dict[int, tuple[str, float]]:
+    """CPU seconds of every thread of this process: native id -> (name, seconds)."""
+    ticks = os.sysconf("SC_CLK_TCK")
+    out = {}
+    for task in Path("/proc/self/task").iterdir():
+        try:
+            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+            name = (task / "comm").read_text().strip()
+        except OSError:  # the thread ended meanwhile
+            continue
+        out[int(task.name)] = (name, (int(fields[11]) + int(fields[12])) / ticks)
+    return out
+
+
+def thread_groups(before: dict[int, tuple[str, float]], after: dict[int, tuple[str, float]]) -> dict[str, float]:
+    """CPU seconds per group: camera workers, the source's reader, the main loop, openDAQ's own threads."""
+    import threading
+
+    python_names = {t.native_id: t.name for t in threading.enumerate()}
+    groups: collections.Counter[str] = collections.Counter()
+    for tid, (comm, seconds) in after.items():
+        name = python_names.get(tid)
+        if name is None:
+            group = "openDAQ native"
+        elif name.endswith("-worker"):
+            group = "camera workers"
+        elif name.startswith("spectrobot-"):
+            group = "source reader"
+        else:
+            group = "main loop"
+        groups[group] += seconds - before.get(tid, (comm, 0.0))[1]
+    return dict(groups)
 
 
 def start_server(channels: int, rate: float) -> subprocess.Popen[str]:
@@ -81,11 +146,12 @@ def main() -> int:
             cam.connect()
         period = 1 / 30
         run(cameras, WARMUP_S, period)
-        start = [c.frame_info for c in cameras]
-        mem0, cpu0, t0 = rss_mb(), cpu_s(), time.monotonic()
+        start, wall0 = [c.frame_info for c in cameras], time.time()
+        mem0, heap0, cpu0, threads0, t0 = rss_mb(), heap_in_use_mb(), cpu_s(), thread_cpu_s(), time.monotonic()
         run(cameras, args.duration, period)
-        end = [c.frame_info for c in cameras]
-        mem1, cpu1, t1 = rss_mb(), cpu_s(), time.monotonic()
+        end, wall1 = [c.frame_info for c in cameras], time.time()
+        mem1, heap1, cpu1, threads1, t1 = rss_mb(), heap_in_use_mb(), cpu_s(), thread_cpu_s(), time.monotonic()
+        groups = thread_groups(threads0, threads1)
     finally:
         for cam in cameras:
             if cam.is_connected:
@@ -93,14 +159,26 @@ def main() -> int:
         server.terminate()
         server.wait(10)
 
-    lost = sum(e.lost_samples - s.lost_samples for s, e in zip(start, end, strict=True))
-    received = sum(e.newest_index - s.newest_index for s, e in zip(start, end, strict=True)) - lost
-    expected = args.cameras * args.rate * (t1 - t0)
+    pairs = list(zip(start, end, strict=True))
+    lost = sum(e.lost_samples - s.lost_samples for s, e in pairs)
+    received = sum(e.newest_index - s.newest_index for s, e in pairs) - lost
+    device_span = sum(e.device_time - s.device_time for s, e in pairs) / len(pairs)
+    expected = sum(round((e.device_time - s.device_time) * args.rate) for s, e in pairs)
+    wall_expected = args.cameras * args.rate * (wall1 - wall0)
+    lag0 = 1e3 * (wall0 - max(s.device_time for s in start))  # ms, newest camera at each end
+    lag1 = 1e3 * (wall1 - max(e.device_time for e in end))
     cpu_pct = 100 * (cpu1 - cpu0) / (t1 - t0)
-    print(f"cameras {args.cameras} x {args.rate:g} S/s, n_fft {args.n_fft}, {t1 - t0:.1f} s measured")
-    print(f"samples received {received} / expected {expected:.0f} ({100 * received / expected:.2f} %)")
-    print(f"memory growth {mem1 - mem0:+.1f} MB (rss {mem0:.1f} -> {mem1:.1f} MB)")
-    print(f"lost samples {lost}  client CPU {cpu_pct:.1f} % of one core")
+    print(f"cameras {args.cameras} x {args.rate:g} S/s, n_fft {args.n_fft}, {t1 - t0:.1f} s measured "
+          f"after a {WARMUP_S:g} s warm-up")
+    print(f"samples received {received} / expected {expected} on the device clock "
+          f"({100 * received / expected:.3f} %); lost samples {lost}")
+    print(f"device clock advanced {device_span:.3f} s in {wall1 - wall0:.3f} s of wall clock "
+          f"({100 * received / wall_expected:.2f} % of rate x wall time); latency {lag0:.0f} -> {lag1:.0f} ms")
+    heap = f", malloc in use {heap1 - heap0:+.1f} MB" if heap0 is not None and heap1 is not None else ""
+    print(f"memory growth {mem1 - mem0:+.1f} MB (rss {mem0:.1f} -> {mem1:.1f} MB{heap})")
+    shares = ", ".join(f"{name} {100 * seconds / (t1 - t0):.1f}"
+                       for name, seconds in sorted(groups.items(), key=lambda kv: -kv[1]))
+    print(f"client CPU {cpu_pct:.1f} % of one core ({shares})")
     return 0
 
 

@@ -136,3 +136,16 @@ def test_find_cameras_lists_the_simulated_channels():
     sims = [f for f in found if f["source"] == "simulated"]
     assert len(sims) == 8 and all(SpectrobotCameraConfig(**{k: v for k, v in f["config"].items() if k != "type"})
                                   for f in sims)
+
+
+def test_contiguous_blocks_are_joined_and_gaps_kept():
+    from spectrobot_lerobot.camera import contiguous_runs
+    from spectrobot_lerobot.sources import SampleBlock
+
+    data = np.arange(30, dtype=float)
+    blocks = [SampleBlock(data[0:10], 0, 0.0, 1.0), SampleBlock(data[10:15], 10, 0.0, 1.0),
+              SampleBlock(data[20:30], 20, 0.0, 1.0)]  # samples 15..19 lost
+    runs = contiguous_runs(blocks)
+    assert [first for first, _ in runs] == [0, 20]
+    np.testing.assert_array_equal(runs[0][1], data[:15])
+    np.testing.assert_array_equal(runs[1][1], data[20:])

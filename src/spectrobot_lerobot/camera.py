@@ -20,7 +20,15 @@ from lerobot.cameras.camera import Camera
 from .config import SpectrobotCameraConfig
 from .dsp.streaming import StreamingSpectrogram
 from .errors import DeviceAlreadyConnectedError, DeviceNotConnectedError, SourceConfigError
-from .sources.base import SOURCE_TYPES, Source, Subscription, acquire_source, release_source, source_class
+from .sources.base import (
+    SOURCE_TYPES,
+    SampleBlock,
+    Source,
+    Subscription,
+    acquire_source,
+    release_source,
+    source_class,
+)
 
 log = logging.getLogger(__name__)
 
@@ -39,6 +47,20 @@ def sample_scaling(config: SpectrobotCameraConfig, source_unit: str) -> tuple[fl
         log.warning("spectrobot: the source delivers %r, not volts; sensitivity=%g is not applied and the "
                     "image is in %r", source_unit, config.sensitivity, source_unit)
     return None, source_unit
+
+
+def contiguous_runs(blocks: list[SampleBlock]) -> list[tuple[int, np.ndarray]]:
+    """Blocks joined into (first_index, samples) runs without gaps: one engine call per run, since each
+    call has a fixed cost (a tick often brings several small blocks at 200 kS/s)."""
+    runs: list[tuple[int, list[np.ndarray]]] = []
+    end = None
+    for block in blocks:
+        if runs and block.first_index == end:
+            runs[-1][1].append(block.data)
+        else:
+            runs.append((block.first_index, [block.data]))
+        end = block.end_index
+    return [(first, parts[0] if len(parts) == 1 else np.concatenate(parts)) for first, parts in runs]
 
 
 @dataclass(frozen=True)
@@ -149,8 +171,8 @@ class SpectrobotCamera(Camera):
                     self._cond.notify_all()
                 blocks = []
             if blocks:
-                for block in blocks:
-                    self._push(block.data, block.first_index)
+                for first_index, data in contiguous_runs(blocks):
+                    self._push(data, first_index)
                 frames += 1
                 self._publish(frames, blocks[-1])
             next_tick += period

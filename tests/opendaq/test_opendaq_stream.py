@@ -111,7 +111,7 @@ def test_indices_follow_the_ticks_and_a_gap_is_counted(fresh_server):
         blocks = collect(sub, 0.3)
         assert contiguous(blocks)
         fresh_server.command("gap 1234")
-        blocks = collect(sub, 0.5)
+        blocks += collect(sub, 0.5)  # the gap may fall between the two collections
         jumps = [b.first_index - a.end_index for a, b in zip(blocks, blocks[1:], strict=False)]
         assert sorted(j for j in jumps if j) == [1234]
         assert source.lost_samples() == 1234

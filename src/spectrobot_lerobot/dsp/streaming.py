@@ -28,9 +28,9 @@ class StreamingSpectrogram:
     def reset(self) -> None:
         """Forget everything: black image, a new grid at the next sample pushed."""
         s = self.settings
-        # each column is stored twice, at slot p and p + width, already as RGB: the image is then one
-        # contiguous slice [pos, pos + width) that needs no reordering or channel replication
-        self._ring = np.zeros((self.channels, s.height, 2 * s.width, 3), dtype=np.uint8)
+        # each column is stored twice, at slot p and p + width: the image is then the slice
+        # [pos, pos + width), newest column on the right, with no reordering
+        self._ring = np.zeros((self.channels, s.height, 2 * s.width), dtype=np.uint8)
         self._pos = 0  # ring slot of the next column (the oldest one shown)
         self._tail = np.empty((self.channels, 0))
         self._tail_start = 0  # grid-relative index of _tail[:, 0]
@@ -77,10 +77,10 @@ class StreamingSpectrogram:
         self._tail_start = resume
 
     def _write_black(self, count: int) -> None:
-        self._write(np.zeros((self.channels, self.settings.height, min(count, self.settings.width), 1), np.uint8))
+        self._write(np.zeros((self.channels, self.settings.height, min(count, self.settings.width)), np.uint8))
 
     def _write(self, pixels: np.ndarray) -> None:
-        """Append columns (channels, height, count, 1) at the ring's write position, twice (see reset)."""
+        """Append columns (channels, height, count) at the ring's write position, twice (see reset)."""
         w, count = self.settings.width, pixels.shape[2]
         first = min(count, w - self._pos)  # up to the end of the first copy, the rest wraps to slot 0
         for start, part in ((self._pos, pixels[:, :, :first]), (0, pixels[:, :, first:])):
@@ -100,7 +100,7 @@ class StreamingSpectrogram:
             offset = first * s.hop - self._tail_start
             segs = column_segments(self._tail[:, offset:], s, 0, count).reshape(-1, s.n_fft)
             pixels = self._imager.columns(psd_columns(segs, s))  # (height, channels*count)
-            self._write(pixels.reshape(s.height, self.channels, count).transpose(1, 0, 2)[..., None])
+            self._write(pixels.reshape(s.height, self.channels, count).transpose(1, 0, 2))
             self.columns_done += count
             self._next_col = last + 1
         else:
@@ -113,9 +113,9 @@ class StreamingSpectrogram:
         return count
 
     def gray(self, channel: int = 0) -> np.ndarray:
-        """(height, width) uint8, newest column on the right."""
-        return self.image(channel)[:, :, 0]
+        """(height, width) uint8, newest column on the right (a view: later pushes change it)."""
+        return self._ring[channel, :, self._pos:self._pos + self.settings.width]
 
     def image(self, channel: int = 0) -> np.ndarray:
-        """(height, width, 3) uint8, as a camera frame (a copy: later pushes do not change it)."""
-        return self._ring[channel, :, self._pos:self._pos + self.settings.width].copy()
+        """(height, width, 3) uint8, as a camera frame (a new array: later pushes do not change it)."""
+        return ColumnImager.to_rgb(self.gray(channel))

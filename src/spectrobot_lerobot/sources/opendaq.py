@@ -2,8 +2,8 @@
 
 One `OpenDAQSource` is one device connection (`connection` = any openDAQ connection string). All
 sources of a process share one openDAQ Instance, reference counted. Each subscribed channel has one
-`StreamReader` (float64 values, int64 domain ticks, `skip_events=False`) drained on every poll, so the
-SDK's unbounded reader queues never grow.
+`StreamReader` (float64 values, int64 domain ticks, `skip_events=False`) drained on every poll (in reads
+of at most MAX_READ_S), so the SDK's unbounded reader queues never grow.
 
 Timing comes from the signal's domain descriptor only: sample rate = 1 / (linear-rule delta * tick
 resolution). A block's `first_index` is (first tick - origin tick) / delta, so lost samples appear as a
@@ -38,6 +38,12 @@ log = logging.getLogger(__name__)
 
 RATE_TOLERANCE = 1e-3  # relative; beyond it the spectrogram's frequency axis would be wrong
 STALL_S = 0.5  # no samples for this long while streaming: the device is lost
+#: While samples flow the link is up; its status (~0.1 ms of SDK calls) is read only this often then,
+#: and on every poll that brought nothing.
+STATUS_CHECK_S = 0.25
+#: Largest read, in seconds of samples: a backlog (the client stalled) arrives as several blocks of
+#: the usual size instead of one huge array, which would grow the heap for good (glibc keeps it).
+MAX_READ_S = 0.05
 START_GRACE_S = 2.0  # time a fresh channel gets for its first samples
 RATE_SETTLE_S = 0.8  # after writing the rate, how long the descriptor may take to follow
 #: Device-level properties that hold the acquisition rate, tried in this order.
@@ -116,6 +122,10 @@ class DomainTiming:
     def sample_rate(self) -> float:
         return float(1 / (self.delta * self.resolution))
 
+    def seconds(self, ticks: int) -> float:
+        """`ticks` in seconds, correctly rounded (int true division), without Fraction's overhead."""
+        return ticks * self.resolution.numerator / self.resolution.denominator
+
 
 def domain_timing(descriptor: Any) -> DomainTiming | None:
     """The timing of a domain descriptor, or None when it is not (yet) a linear time domain."""
@@ -164,12 +174,17 @@ class _Channel:
     error: StreamFormatError | None = None
     users: int = 1
 
+    @property
+    def max_read(self) -> int:
+        """Samples per read_with_domain call, see MAX_READ_S."""
+        return max(1, round(MAX_READ_S * self.timing.sample_rate))
+
 
 class OpenDAQSource(Source):
     """One openDAQ device connection; cameras subscribe to its signals."""
 
     kind = "opendaq"
-    poll_interval_s = 0.02
+    poll_interval_s = 0.03
 
     # ---- configuration (no device I/O) -------------------------------------------------------
     @classmethod
@@ -213,6 +228,7 @@ class OpenDAQSource(Source):
         self._channels: dict[str, _Channel] = {}
         self._rate_written = False
         self._last_samples = time.monotonic()
+        self._last_status_check = 0.0
 
     def _connect(self) -> None:
         sdk = _sdk()
@@ -407,7 +423,10 @@ class OpenDAQSource(Source):
         now = time.monotonic()
         if got:
             self._last_samples = now
-        problem = self._connection_problem()
+        problem = None
+        if not got or now - self._last_status_check >= STATUS_CHECK_S:
+            self._last_status_check = now
+            problem = self._connection_problem()
         if channels and problem and now - self._last_samples > 2 * self.poll_interval_s:
             raise SourceLostError(f"openDAQ device {self.connection!r} is not connected ({problem}); "
                                   "openDAQ keeps reconnecting")
@@ -425,13 +444,18 @@ class OpenDAQSource(Source):
         return ", ".join(f"{k}={v}" for k, v in bad.items()) or None
 
     def _drain(self, state: _Channel) -> int:
-        """Read everything queued for one channel; returns how many samples arrived."""
+        """Read everything queued for one channel; returns how many samples arrived.
+
+        `available_count` stops at the next event, so a read of all of it normally empties the queue
+        in two SDK calls; an event behind those samples is picked up by the next poll. With nothing
+        available a 1-sample read still runs: that is how a pending event is seen."""
         reader, status_event = state.reader, _sdk().ReadStatus.Event
         if reader is None:
             return 0
         received = 0
         while True:
-            wanted = max(int(reader.available_count), 1)
+            available = int(reader.available_count)
+            wanted = min(max(available, 1), state.max_read)
             values, ticks, status = reader.read_with_domain(wanted, 0, return_status=True)
             if len(values):
                 received += len(values)
@@ -439,7 +463,7 @@ class OpenDAQSource(Source):
             if status.read_status == status_event:
                 self._on_event(state, status.event_packet)
                 continue
-            if len(values) < wanted:
+            if len(values) < wanted or available <= wanted:
                 return received
 
     def _on_event(self, state: _Channel, packet: Any) -> None:
@@ -484,6 +508,10 @@ class OpenDAQSource(Source):
             self._fail_channel(state.key, state.error)  # never mix two rates into one image
             return
         delta = state.timing.delta
+        first, last = int(ticks[0]), int(ticks[-1])
+        if last - first == (len(ticks) - 1) * delta:  # evenly spaced end to end: one block, no diff
+            self._publish_part(state, values, first)  # (a gap and a step back cancelling exactly in
+            return  # one read would need a device restart landing on the very tick: not a case)
         breaks = np.flatnonzero(np.diff(ticks) != delta) + 1
         for part_values, part_ticks in zip(np.split(values, breaks), np.split(ticks, breaks), strict=True):
             self._publish_part(state, part_values, int(part_ticks[0]))
@@ -502,7 +530,7 @@ class OpenDAQSource(Source):
                             state.next_index - index)
                 state.origin = first_tick - state.next_index * delta
                 index = state.next_index
-        device_time = float(first_tick * state.timing.resolution)
+        device_time = state.timing.seconds(first_tick)
         self._publish(state.key, values, index, device_time, state.timing.sample_rate)
         state.next_index = index + len(values)
 
