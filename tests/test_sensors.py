@@ -13,7 +13,7 @@ from spectrobot_lerobot.sensors import SENSORS, sensor_preset
 from spectrobot_lerobot.sources.base import SOURCE_TYPES, ChannelInfo, SourceSpec
 from spectrobot_lerobot.sources.simulated import SimulatedSignal, SimulatedSource
 
-DOCS = Path(__file__).resolve().parents[1] / "docs" / "sensors.md"
+DOCS = Path(__file__).resolve().parents[1] / "README.md"  # its "Sensor presets" table
 
 PAPER_UNITS = {
     "mems_accelerometer": "g", "iepe_accelerometer": "g", "iepe_load_cell": "N", "strain_gauge": "um/m",

@@ -49,7 +49,7 @@ class SpectrobotCameraConfig(CameraConfig):
     port: str = ""  # serial port, e.g. /dev/ttyACM0
     range: float = 10.24  # ADS8688 input range in V (see README: Teensy)
     unipolar: bool = False
-    # the sensor (see docs/sensors.md): a preset fills the fields above and below that are left at None
+    # the sensor (README: Sensor presets): a preset fills the fields above and below that are left at None
     sensor: str | None = None  # one of sensors.SENSORS, e.g. iepe_dragonfly
     sensitivity: float | None = None  # V per unit; applied only to sources that deliver volts
     unit: str | None = None  # the physical unit after the sensitivity conversion

@@ -1,1 +1,1 @@
-"""The researcher's console scripts: spectrobot-find, -view, -calibrate, -report (docs/toolkit.md)."""
+"""The researcher's console scripts: spectrobot-find, -view, -calibrate, -report (README: The researcher's toolkit)."""
