@@ -32,7 +32,7 @@ def test_levels_sit_inside_the_default_db_window(fs):
     db = 10 * np.log10(psd)
     floor, peak = np.median(db), db.max()
     assert -105 < floor < -95  # the noise floor is visible, not black
-    assert -60 < peak < -30  # impacts reach near the top of the window
+    assert -60 < peak < -30  # impacts stand 40 dB and more above the floor
 
 
 def test_paced_source_delivers_real_time_and_contiguous_blocks():

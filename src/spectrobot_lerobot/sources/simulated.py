@@ -3,7 +3,7 @@
 The signal of each channel is a pure function of (seed, channel, sample index), so it does not depend on
 block sizes or timing: a sensor noise floor, motor/structural harmonics with a slow wobble, and impact
 transients that ring the gripper's resonances. Levels are in g and sit inside the default dB window
-(-110 to -40 dB re 1 g^2/Hz): floor near -100 dB, harmonics near -75 dB, impacts up to about -45 dB.
+(-110 to -40 dB re 1 g^2/Hz): floor -101 dB (median, n_FFT 512 at 20 kS/s), impacts up to about -57 dB.
 """
 
 from __future__ import annotations
