@@ -93,7 +93,8 @@ def thread_cpu_s() -> dict[int, tuple[str, float]]:
 
 
 def thread_groups(before: dict[int, tuple[str, float]], after: dict[int, tuple[str, float]]) -> dict[str, float]:
-    """CPU seconds per group: camera workers, the source's reader, the main loop, openDAQ's own threads."""
+    """CPU seconds per group: the cameras (their frame clock), the source's reader, the main loop, openDAQ's
+    own threads."""
     import threading
 
     python_names = {t.native_id: t.name for t in threading.enumerate()}
@@ -102,8 +103,8 @@ def thread_groups(before: dict[int, tuple[str, float]], after: dict[int, tuple[s
         name = python_names.get(tid)
         if name is None:
             group = "openDAQ native"
-        elif name.endswith("-worker"):
-            group = "camera workers"
+        elif name.startswith("spectrobot-frames-"):
+            group = "cameras"
         elif name.startswith("spectrobot-"):
             group = "source reader"
         else:

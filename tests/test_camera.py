@@ -149,3 +149,39 @@ def test_contiguous_blocks_are_joined_and_gaps_kept():
     assert [first for first, _ in runs] == [0, 20]
     np.testing.assert_array_equal(runs[0][1], data[:15])
     np.testing.assert_array_equal(runs[1][1], data[20:])
+
+
+def clock_threads() -> list[threading.Thread]:
+    return [t for t in threading.enumerate() if t.name.startswith("spectrobot-frames-")]
+
+
+def test_cameras_of_one_frame_rate_share_one_clock_thread_which_stops_with_the_last():
+    a = SpectrobotCamera(SpectrobotCameraConfig(channel=0))
+    b = SpectrobotCamera(SpectrobotCameraConfig(channel=1))
+    a.connect()
+    b.connect()
+    try:
+        assert len(clock_threads()) == 1
+        a.disconnect()
+        assert len(clock_threads()) == 1 and b.read() is not None  # b still gets frames
+    finally:
+        if a.is_connected:
+            a.disconnect()
+        b.disconnect()
+    assert clock_threads() == []
+
+
+def test_a_failing_tick_does_not_stop_the_other_cameras_frames():
+    from spectrobot_lerobot import frame_clock
+
+    calls: list[int] = []
+
+    def broken() -> None:
+        raise RuntimeError("a bug in one camera")
+
+    frame_clock.join(50.0, broken)
+    frame_clock.join(50.0, lambda: calls.append(1))
+    time.sleep(0.3)
+    for tick in list(frame_clock._clocks[50.0]._members):
+        frame_clock.leave(50.0, tick)
+    assert len(calls) >= 10 and clock_threads() == []

@@ -1,9 +1,10 @@
 """SpectrobotCamera: joins one source subscription to one streaming spectrogram, as a LeRobot camera.
 
-A worker thread wakes every 1/fps, feeds the samples that arrived since its last tick to the engine
-and publishes a new frame when there were any. A source that stops delivering therefore stops the
-frames, and `read_latest()` notices it: it raises the source's own error (naming the device) as soon as
-the source reports one, and a TimeoutError once the newest frame is older than `max_age_ms`.
+Every 1/fps the frame clock (one thread for all cameras of one frame rate) ticks the camera: the
+samples that arrived since the last tick go to the engine, and a new frame is published when there
+were any. A source that stops delivering therefore stops the frames, and `read_latest()` notices it:
+it raises the source's own error (naming the device) as soon as the source reports one, and a
+TimeoutError once the newest frame is older than `max_age_ms`.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from typing import Any
 import numpy as np
 from lerobot.cameras.camera import Camera
 
+from . import frame_clock
 from .config import SpectrobotCameraConfig
 from .dsp.streaming import StreamingSpectrogram
 from .errors import DeviceAlreadyConnectedError, DeviceNotConnectedError, SourceConfigError
@@ -87,8 +89,8 @@ class SpectrobotCamera(Camera):
         self.spec, self.channel, self.channel_options = self._source_cls.spec_for(config.settings())
         self._source: Source | None = None
         self._sub: Subscription | None = None
-        self._thread: threading.Thread | None = None
-        self._stop = threading.Event()
+        self._connected = False
+        self._fps = float(config.fps or 30)
         self._cond = threading.Condition()
         self._frame: np.ndarray | None = None
         self._info: FrameInfo | None = None
@@ -106,7 +108,7 @@ class SpectrobotCamera(Camera):
     # ---- lifecycle ----------------------------------------------------------------------------
     @property
     def is_connected(self) -> bool:
-        return self._thread is not None
+        return self._connected
 
     def connect(self, warmup: bool = True) -> None:
         if self.is_connected:
@@ -124,9 +126,9 @@ class SpectrobotCamera(Camera):
         self._lost_before_reset = 0
         self._discontinuities = 0
         self._frame, self._info, self._consumed, self._error = None, None, 0, None
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name=f"{self}-worker", daemon=True)
-        self._thread.start()
+        self._frames = 0
+        self._connected = True
+        frame_clock.join(self._fps, self._tick)
         try:
             self._wait_for_frame(0, FIRST_FRAME_TIMEOUT_S + (self.config.warmup_s if warmup else 0.0))
         except BaseException:
@@ -145,42 +147,31 @@ class SpectrobotCamera(Camera):
     def disconnect(self) -> None:
         if not self.is_connected:
             raise DeviceNotConnectedError(f"{self} is not connected")
-        self._stop.set()
+        frame_clock.leave(self._fps, self._tick)
+        self._connected = False
         with self._cond:
             self._cond.notify_all()
-        assert self._thread is not None
-        self._thread.join(timeout=1.0)
-        self._thread = None
         if self._source is not None and self._sub is not None:
             self._source.unsubscribe(self._sub)
             release_source(self._source)
         self._source, self._sub = None, None
 
     # ---- the worker ---------------------------------------------------------------------------
-    def _run(self) -> None:
-        period = 1.0 / float(self.config.fps or 30)
-        next_tick = time.perf_counter()
-        frames = 0
+    def _tick(self) -> None:
+        """One frame period: feed what arrived to the engine and publish a frame if anything did."""
         assert self._sub is not None
-        while not self._stop.is_set():
-            try:
-                blocks = self._sub.read(timeout=0.0)
-            except Exception as exc:  # the source's fault: keep it for the readers, retry next tick
-                with self._cond:
-                    self._error = exc
-                    self._cond.notify_all()
-                blocks = []
-            if blocks:
-                for first_index, data in contiguous_runs(blocks):
-                    self._push(data, first_index)
-                frames += 1
-                self._publish(frames, blocks[-1])
-            next_tick += period
-            delay = next_tick - time.perf_counter()
-            if delay < 0:  # fell behind (slow machine): skip the missed ticks, never burst
-                next_tick = time.perf_counter()
-                delay = 0.0
-            self._stop.wait(delay)
+        try:
+            blocks = self._sub.read(timeout=0.0)
+        except Exception as exc:  # the source's fault: keep it for the readers, retry next tick
+            with self._cond:
+                self._error = exc
+                self._cond.notify_all()
+            return
+        if blocks:
+            for first_index, data in contiguous_runs(blocks):
+                self._push(data, first_index)
+            self._frames += 1
+            self._publish(self._frames, blocks[-1])
 
     def _push(self, data: np.ndarray, first_index: int) -> None:
         if self._scale is not None:
@@ -224,7 +215,7 @@ class SpectrobotCamera(Camera):
                 if self._error is not None:
                     raise self._error
                 remaining = deadline - time.perf_counter()
-                if remaining <= 0 or self._stop.is_set():
+                if remaining <= 0 or not self._connected:
                     raise TimeoutError(f"{self}: no new frame within {timeout_s * 1e3:.0f} ms "
                                        f"(is the device streaming?)")
                 self._cond.wait(remaining)
