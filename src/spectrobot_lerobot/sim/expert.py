@@ -86,7 +86,3 @@ def _joints(point: tuple[float, ...]) -> np.ndarray:
     q[4] = 0.0
     q[5] = grip
     return q
-
-
-def episode_duration(seed: int, episode: int) -> float:
-    return Plan.draw(seed, episode).total

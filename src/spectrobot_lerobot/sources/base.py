@@ -14,7 +14,6 @@ from __future__ import annotations
 import importlib
 import logging
 import threading
-import time
 from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Callable, Hashable, Mapping
@@ -154,7 +153,6 @@ class Source(ABC):
         self._lock = threading.RLock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self.last_data_time: float | None = None
 
     # ---- what backends implement -------------------------------------------------------------
     @abstractmethod
@@ -186,7 +184,6 @@ class Source(ABC):
                  sample_rate: float) -> None:
         block = SampleBlock(np.asarray(data, dtype=np.float64), int(first_index), float(device_time),
                             float(sample_rate))
-        self.last_data_time = time.monotonic()
         with self._lock:
             subs = list(self._subs.get(key, ()))
         for sub in subs:
