@@ -5,7 +5,7 @@ robot:
   type: spectrobot_sim_so101
   sample_rate: 200000
   cameras:
-    tactile: {type: spectrobot, source: sim_world, sample_rate: 200000, n_fft: 512, f_min: 0, f_max: 100000}
+    tactile: {type: spectrobot, source: {type: sim_world, sample_rate: 200000}, n_fft: 512, f_min: 0, f_max: 100000}
 teleop:
   type: spectrobot_sim_expert
 dataset:
@@ -14,7 +14,7 @@ dataset:
   single_task: "Pick up the box, shake it, and put it in the bin for its content"
   fps: 30
   num_episodes: 4
-  episode_time_s: 11
+  episode_time_s: 13
   reset_time_s: 1
   push_to_hub: false
 play_sounds: false

@@ -1,7 +1,8 @@
 # lerobot-record --config_path=configs/record_so101_opendaq.yaml --robot.port=/dev/ttyACM0 --teleop.port=/dev/ttyACM1
 # A real SO-101 (leader/follower) with an IEPE Dragonfly strain sensor on channel AI0 of a Dewesoft IOLITE
 # running an openDAQ server: the paper's reference condition (20 kS/s, n_FFT 512, 0-10 kHz).
-# Adjust `connection`, `channel` and the dB window to your device (spectrobot-find, spectrobot-calibrate).
+# Adjust `connection` and `channel` to your device (spectrobot-find) and the dB window to your chain
+# (spectrobot-calibrate).
 robot:
   type: so101_follower
   port: /dev/ttyACM0
@@ -9,14 +10,10 @@ robot:
   cameras:
     tactile:
       type: spectrobot
-      source: opendaq
-      connection: daq.nd://192.168.1.20
-      channel: AI0
-      sample_rate: 20000
+      source: {type: opendaq, connection: "daq.nd://192.168.1.20", channel: AI0, sample_rate: 20000}
+      sensor: iepe_dragonfly  # its unit (um/m), sensitivity and dB window; tune with spectrobot-calibrate
       n_fft: 512
       f_max: 10000
-      db_min: -70
-      db_max: 40
     front: {type: opencv, index_or_path: 0, width: 640, height: 480, fps: 30}
 teleop:
   type: so101_leader

@@ -8,11 +8,7 @@ robot:
   cameras:
     tactile:
       type: spectrobot
-      source: teensy
-      port: /dev/ttyACM2
-      channel: 1
-      sample_rate: 20000
-      range: 10.24
+      source: {type: teensy, port: /dev/ttyACM2, channel: 1, sample_rate: 20000, range: 10.24}
       n_fft: 512
       f_max: 10000
     front: {type: opencv, index_or_path: 0, width: 640, height: 480, fps: 30}

@@ -7,9 +7,9 @@
 set -euo pipefail
 WORK="${1:-outputs/sim_workflow}"
 EPISODES="${EPISODES:-40}" STEPS="${STEPS:-100000}" BATCH="${BATCH:-8}"
-ROLLOUT_EPISODES="${ROLLOUT_EPISODES:-4}" ROLLOUT_S="${ROLLOUT_S:-12}"
-EVAL_EPISODES="${EVAL_EPISODES:-20}" EVAL_STEPS="${EVAL_STEPS:-360}"
-CHUNK="${CHUNK:-30}" DEVICE="${DEVICE:-cpu}"
+ROLLOUT_EPISODES="${ROLLOUT_EPISODES:-4}" ROLLOUT_S="${ROLLOUT_S:-13}"
+EVAL_EPISODES="${EVAL_EPISODES:-20}" EVAL_STEPS="${EVAL_STEPS:-420}"
+CHUNK="${CHUNK:-30}" N_ACTION_STEPS="${N_ACTION_STEPS:-10}" DEVICE="${DEVICE:-cpu}"
 TACTILE="{tactile: {type: spectrobot, source: sim_world}}"
 mkdir -p "$WORK"
 export HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}" HF_HOME="${HF_HOME:-$WORK/hf}"
@@ -19,13 +19,13 @@ lerobot-record --robot.type=spectrobot_sim_so101 --robot.cameras="$TACTILE" \
   --robot.labels_path="$WORK/record_labels.jsonl" --teleop.type=spectrobot_sim_expert \
   --dataset.repo_id=local/shake_sort --dataset.root="$WORK/dataset" --dataset.push_to_hub=false \
   --dataset.single_task="Pick up the box, shake it, and put it in the bin for its content" \
-  --dataset.num_episodes="$EPISODES" --dataset.episode_time_s=11 --dataset.reset_time_s=1 \
+  --dataset.num_episodes="$EPISODES" --dataset.episode_time_s=13 --dataset.reset_time_s=1 \
   --dataset.fps=30 --play_sounds=false
 
 # 2. train ACT on it (no backbone download offline)
 lerobot-train --dataset.repo_id=local/shake_sort --dataset.root="$WORK/dataset" --policy.type=act \
   --policy.device="$DEVICE" --policy.pretrained_backbone_weights=null --policy.push_to_hub=false \
-  --policy.chunk_size="$CHUNK" --policy.n_action_steps="$CHUNK" --steps="$STEPS" --batch_size="$BATCH" \
+  --policy.chunk_size="$CHUNK" --policy.n_action_steps="$N_ACTION_STEPS" --steps="$STEPS" --batch_size="$BATCH" \
   --save_freq="$STEPS" --num_workers=0 --wandb.enable=false --output_dir="$WORK/train"
 POLICY="$WORK/train/checkpoints/last/pretrained_model"
 

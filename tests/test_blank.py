@@ -28,7 +28,7 @@ def test_every_frame_is_the_constant_image_while_samples_still_flow(level):
             assert frame.shape == (96, 160, 3) and frame.dtype == np.uint8
             assert (frame == level).all()
         # the spectrogram itself is still computed: the blank hides it, it does not stop it
-        assert not (cam._engine.image() == level).all()
+        assert not (cam._maker.engine.image() == level).all()
     finally:
         cam.disconnect()
 

@@ -2,16 +2,19 @@
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
 from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig, render_spectrogram
 from spectrobot_lerobot.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError, SourceLostError
-from spectrobot_lerobot.sources import open_sources
-from spectrobot_lerobot.sources.simulated import SimulatedSignal
+from spectrobot_lerobot.config import camera_config
+from spectrobot_lerobot.sources import SimulatedSourceConfig, SourceConfig, SourceSpec, open_sources
+from spectrobot_lerobot.sources.simulated import SimulatedSignal, SimulatedSource
 
 
 @pytest.fixture
@@ -59,9 +62,9 @@ def test_camera_frame_equals_offline_render_of_the_same_samples(camera):
     time.sleep(3.2)  # a full 2.9 s history
     with camera._cond:  # frame and its info are published together
         frame, info = camera._frame, camera._info
-    x = SimulatedSignal(0, 20_000).generate(0, 0, info.newest_index + 1)
-    first = camera._engine.origin
-    np.testing.assert_array_equal(frame, render_spectrogram(x[first:], 20_000.0))
+    first = camera._maker.engine.origin  # the history before connect() came with the first frame
+    x = SimulatedSignal(0, 20_000).generate(0, first, info.newest_index + 1 - first)
+    np.testing.assert_array_equal(frame, render_spectrogram(x, 20_000.0))
     assert frame[:, :, 0].max(axis=0).min() > 0  # full history: no black column
 
 
@@ -87,8 +90,8 @@ def test_disconnect_stops_every_thread_within_a_second_and_reconnects(camera):
 
 
 def test_two_cameras_on_one_device_share_the_connection():
-    a = SpectrobotCamera(SpectrobotCameraConfig(channel=0))
-    b = SpectrobotCamera(SpectrobotCameraConfig(channel=5))
+    a = SpectrobotCamera(SpectrobotCameraConfig(source=SimulatedSourceConfig(channel=0)))
+    b = SpectrobotCamera(SpectrobotCameraConfig(source=SimulatedSourceConfig(channel=5)))
     a.connect()
     b.connect()
     try:
@@ -134,21 +137,19 @@ def test_a_silent_source_makes_read_latest_time_out(camera):
 def test_find_cameras_lists_the_simulated_channels():
     found = SpectrobotCamera.find_cameras()
     sims = [f for f in found if f["source"] == "simulated"]
-    assert len(sims) == 8 and all(SpectrobotCameraConfig(**{k: v for k, v in f["config"].items() if k != "type"})
-                                  for f in sims)
+    assert len(sims) == 8 and all(camera_config(f["config"]).source.channel == i for i, f in enumerate(sims))
 
 
-def test_contiguous_blocks_are_joined_and_gaps_kept():
-    from spectrobot_lerobot.camera import contiguous_runs
-    from spectrobot_lerobot.sources import SampleBlock
+def test_contiguous_blocks_are_joined_and_gaps_and_other_keys_kept():
+    from spectrobot_lerobot.sources.base import contiguous_runs
 
-    data = np.arange(30, dtype=float)
-    blocks = [SampleBlock(data[0:10], 0, 0.0, 1.0), SampleBlock(data[10:15], 10, 0.0, 1.0),
-              SampleBlock(data[20:30], 20, 0.0, 1.0)]  # samples 15..19 lost
+    data = np.arange(40, dtype=float)
+    blocks = [(0, "a", data[0:10]), (10, "a", data[10:15]), (20, "a", data[20:30]),  # samples 15..19 lost
+              (30, "b", data[30:40])]  # continues the index, another channel set
     runs = contiguous_runs(blocks)
-    assert [first for first, _ in runs] == [0, 20]
-    np.testing.assert_array_equal(runs[0][1], data[:15])
-    np.testing.assert_array_equal(runs[1][1], data[20:])
+    assert [(first, key) for first, key, _ in runs] == [(0, "a"), (20, "a"), (30, "b")]
+    np.testing.assert_array_equal(runs[0][2], data[:15])
+    np.testing.assert_array_equal(runs[1][2], data[20:30])
 
 
 def clock_threads() -> list[threading.Thread]:
@@ -156,8 +157,8 @@ def clock_threads() -> list[threading.Thread]:
 
 
 def test_cameras_of_one_frame_rate_share_one_clock_thread_which_stops_with_the_last():
-    a = SpectrobotCamera(SpectrobotCameraConfig(channel=0))
-    b = SpectrobotCamera(SpectrobotCameraConfig(channel=1))
+    a = SpectrobotCamera(SpectrobotCameraConfig(source=SimulatedSourceConfig(channel=0)))
+    b = SpectrobotCamera(SpectrobotCameraConfig(source=SimulatedSourceConfig(channel=1)))
     a.connect()
     b.connect()
     try:
@@ -185,3 +186,64 @@ def test_a_failing_tick_does_not_stop_the_other_cameras_frames():
     for tick in list(frame_clock._clocks[50.0]._members):
         frame_clock.leave(50.0, tick)
     assert len(calls) >= 10 and clock_threads() == []
+
+
+def test_the_first_frame_shows_a_full_history_at_once_when_the_source_has_it(camera):
+    t0 = time.perf_counter()
+    camera.connect()
+    assert time.perf_counter() - t0 < 1.0
+    first = camera.read_latest()
+    assert (first[:, :, 0].max(axis=0) > 0).all()  # no black column: the sensor "was running" before
+    assert camera.frame_info.columns >= 224
+
+
+class _NoPastSource(SimulatedSource):
+    """A device that cannot hand over samples from before the subscription (most hardware)."""
+
+    def _past(self, key, samples):
+        return []
+
+    @classmethod
+    def find(cls):
+        return []
+
+
+@SourceConfig.register_subclass("test_no_past")
+@dataclass(kw_only=True)
+class _NoPastConfig(SimulatedSourceConfig):
+    @classmethod
+    def source_class(cls):
+        return _NoPastSource
+
+    def spec(self) -> SourceSpec:
+        return SourceSpec("test_no_past", f"seed={self.seed}", super().spec().options)
+
+
+def test_without_a_past_connect_waits_for_a_full_history_and_says_so(caplog):
+    config = SpectrobotCameraConfig(source=_NoPastConfig(), width=48)  # history 0.63 s at n_fft 512
+    cam = SpectrobotCamera(config)
+    try:
+        with caplog.at_level(logging.INFO, logger="spectrobot_lerobot.camera"):
+            t0 = time.perf_counter()
+            cam.connect()
+            waited = time.perf_counter() - t0
+        assert 0.55 < waited < 1.5
+        assert "waiting 0.6 s for a full 0.63 s image history" in caplog.text
+        assert (cam.read_latest()[:, :, 0].max(axis=0) > 0).all()
+        cam.disconnect()
+        t0 = time.perf_counter()
+        cam.connect(warmup=False)  # LeRobot's warmup=False: the first frame as soon as there is one
+        assert time.perf_counter() - t0 < 0.3
+        assert (cam.read_latest()[:, :, 0].max(axis=0) == 0).any()  # still filling: black columns
+    finally:
+        if cam.is_connected:
+            cam.disconnect()
+
+
+@pytest.mark.parametrize("fps", [1, 2, 5])
+def test_slow_frame_rates_connect_every_time(fps):
+    cam = SpectrobotCamera(SpectrobotCameraConfig(fps=fps, width=32))
+    for _ in range(3):
+        cam.connect()
+        assert cam.read_latest().shape == (224, 32, 3)
+        cam.disconnect()

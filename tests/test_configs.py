@@ -9,6 +9,7 @@ import pytest
 import yaml
 
 from spectrobot_lerobot import SpectrobotCameraConfig
+from spectrobot_lerobot.config import camera_config
 
 CONFIGS = Path(__file__).parents[1] / "configs"
 PAPER = {  # name: (sample rate, n_fft, f_max, seconds per image)
@@ -22,8 +23,7 @@ PAPER = {  # name: (sample rate, n_fft, f_max, seconds per image)
 @pytest.mark.parametrize("name", sorted(PAPER))
 def test_condition_camera_files_are_the_papers(name):
     mapping = yaml.safe_load((CONFIGS / "cameras" / f"{name}.yaml").read_text())
-    fields = {k: v for k, v in mapping["tactile"].items() if k != "type"}
-    s = SpectrobotCameraConfig(**fields).spectrogram_settings()
+    s = camera_config(mapping["tactile"]).spectrogram_settings()
     fs, n_fft, f_max, seconds = PAPER[name]
     assert (s.sample_rate, s.n_fft, s.f_min, s.band_max) == (fs, n_fft, 0, f_max)
     assert round(s.seconds, 2) == seconds
@@ -37,7 +37,7 @@ def test_record_configs_parse_with_lerobots_own_config(path):
     tactile = cfg.robot.cameras["tactile"]
     assert isinstance(tactile, SpectrobotCameraConfig)
     if cfg.robot.type == "spectrobot_sim_so101":
-        assert tactile.source == "sim_world" and cfg.robot.sample_rate == tactile.sample_rate
+        assert tactile.source.type == "sim_world" and cfg.robot.sample_rate == tactile.sample_rate
         name = path.stem.removeprefix("record_sim_")
         assert (tactile.sample_rate, tactile.n_fft) == PAPER[name][:2]
     assert cfg.dataset.push_to_hub is False

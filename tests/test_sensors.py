@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,8 @@ import pytest
 
 from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig, render_spectrogram
 from spectrobot_lerobot.sensors import SENSORS, sensor_preset
-from spectrobot_lerobot.sources.base import SOURCE_TYPES, ChannelInfo, SourceSpec
+from spectrobot_lerobot.sources import SimulatedSourceConfig, SourceConfig, TeensySourceConfig
+from spectrobot_lerobot.sources.base import ChannelInfo, SourceSpec
 from spectrobot_lerobot.sources.simulated import SimulatedSignal, SimulatedSource
 
 DOCS = Path(__file__).resolve().parents[1] / "README.md"  # its "Sensor presets" table
@@ -42,7 +44,7 @@ def test_no_sensor_keeps_todays_defaults():
 def test_a_preset_fills_what_is_not_given(name):
     preset = sensor_preset(name)
     chain = preset.chain("daq")
-    cfg = SpectrobotCameraConfig(sensor=name, sample_rate=200_000)
+    cfg = SpectrobotCameraConfig(sensor=name, source=SimulatedSourceConfig(sample_rate=200_000))
     assert (cfg.unit, cfg.sensitivity) == (preset.unit, preset.sensitivity)
     assert (cfg.db_min, cfg.db_max, cfg.f_max) == (chain.db_min, chain.db_max, min(chain.f_max, 100_000))
 
@@ -62,7 +64,7 @@ def test_explicit_fields_override_the_preset():
 
 
 def test_the_teensy_source_takes_the_low_cost_chain():
-    cfg = SpectrobotCameraConfig(sensor="pzt_disk", source="teensy", port="/dev/ttyACM0")
+    cfg = SpectrobotCameraConfig(sensor="pzt_disk", source=TeensySourceConfig(port="/dev/ttyACM0"))
     chain = sensor_preset("pzt_disk").chain("teensy")
     assert (cfg.db_min, cfg.db_max) == (chain.db_min, chain.db_max)
     assert chain.db_min > sensor_preset("pzt_disk").chain("daq").db_min  # a noisier chain, a higher floor
@@ -70,8 +72,8 @@ def test_the_teensy_source_takes_the_low_cost_chain():
 
 @pytest.mark.parametrize(("changes", "names"), [
     ({"sensor": "geophone"}, ["sensor='geophone'", "iepe_dragonfly", "pzt_disk", "mems_accelerometer"]),
-    ({"sensitivity": 0}, ["sensitivity=0", "positive"]),
-    ({"sensitivity": -0.1}, ["sensitivity=-0.1", "volts per unit"]),
+    ({"sensitivity": 0}, ["sensitivity=0", "> 0"]),
+    ({"sensitivity": -0.1}, ["sensitivity=-0.1", "V per unit"]),
     ({"unit": ""}, ["unit=''"]),
     ({"sensor": "pzt_disk", "db_min": -30}, ["db_min=-30", "db_max=-45"]),
 ])
@@ -91,16 +93,26 @@ def test_docs_table_lists_every_preset():
 class VoltSource(SimulatedSource):
     """The simulated signal, but reported in volts, as a real IEPE channel would be."""
 
-    kind = "volts"
-
-    @classmethod
-    def spec_for(cls, settings):
-        spec, channel, options = super().spec_for(settings)
-        return SourceSpec("volts", spec.address, spec.options), channel, options
+    kind = "test_volts"
 
     def _add_channel(self, channel, options):
         info = super()._add_channel(channel, options)
         return ChannelInfo(info.key, info.name, info.sample_rate, "V")
+
+    @classmethod
+    def find(cls):
+        return []
+
+
+@SourceConfig.register_subclass("test_volts")
+@dataclass(kw_only=True)
+class VoltSourceConfig(SimulatedSourceConfig):
+    @classmethod
+    def source_class(cls):
+        return VoltSource
+
+    def spec(self) -> SourceSpec:
+        return SourceSpec("test_volts", f"seed={self.seed}", super().spec().options)
 
 
 def _frame_and_samples(cam: SpectrobotCamera) -> tuple[np.ndarray, np.ndarray]:
@@ -109,15 +121,14 @@ def _frame_and_samples(cam: SpectrobotCamera) -> tuple[np.ndarray, np.ndarray]:
         time.sleep(0.6)  # a full history at n_fft=64 (0.36 s)
         with cam._cond:
             frame, info = cam._frame, cam._info
-        x = SimulatedSignal(0, 20_000).generate(0, 0, info.newest_index + 1)
-        return frame, x[cam._engine.origin:]
+        first = cam._maker.engine.origin
+        return frame, SimulatedSignal(0, 20_000).generate(0, first, info.newest_index + 1 - first)
     finally:
         cam.disconnect()
 
 
-def test_a_volt_source_is_divided_by_the_sensitivity_before_the_spectrogram(monkeypatch):
-    monkeypatch.setitem(SOURCE_TYPES, "volts", VoltSource)
-    cfg = SpectrobotCameraConfig(source="volts", sensor="iepe_dragonfly", n_fft=64)
+def test_a_volt_source_is_divided_by_the_sensitivity_before_the_spectrogram():
+    cfg = SpectrobotCameraConfig(source=VoltSourceConfig(), sensor="iepe_dragonfly", n_fft=64)
     cam = SpectrobotCamera(cfg)
     frame, x = _frame_and_samples(cam)
     assert cam.unit == "um/m"

@@ -1,3 +1,3 @@
 # 0-100 kHz at 200 kS/s, n_FFT 4096: 2.30 s per image
-# --robot.cameras="$(grep -v '^#' configs/cameras/wide_200k_nfft4096.yaml)" (simulated sensor; add source: ... for hardware)
-{tactile: {type: spectrobot, sample_rate: 200000, n_fft: 4096, f_min: 0, f_max: 100000}}
+# --robot.cameras="$(grep -v '^#' configs/cameras/wide_200k_nfft4096.yaml)" (the simulated sensor; for hardware give the source: {type: opendaq, ...})
+{tactile: {type: spectrobot, source: {type: simulated, sample_rate: 200000}, n_fft: 4096, f_min: 0, f_max: 100000}}

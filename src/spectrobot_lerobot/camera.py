@@ -20,49 +20,22 @@ from lerobot.cameras.camera import Camera
 
 from . import frame_clock
 from .config import SpectrobotCameraConfig
-from .dsp.streaming import StreamingSpectrogram
-from .errors import DeviceAlreadyConnectedError, DeviceNotConnectedError, SourceConfigError
+from .errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
+from .frames import FrameMaker
 from .sources.base import (
-    SOURCE_TYPES,
-    SampleBlock,
     Source,
     Subscription,
     acquire_source,
+    check_rate,
+    contiguous_runs,
     release_source,
-    source_class,
+    source_types,
 )
 
 log = logging.getLogger(__name__)
 
-RATE_TOLERANCE = 1e-3  # 0.1 %: beyond it the image's frequency axis would be visibly wrong
-FIRST_FRAME_TIMEOUT_S = 1.0
-VOLTS = "V"
-
-
-def sample_scaling(config: SpectrobotCameraConfig, source_unit: str) -> tuple[float | None, str]:
-    """(divisor, unit of the image) for samples in `source_unit`. The `sensitivity` (V per unit) converts
-    only a voltage stream: a source already in a physical unit (the simulated g, an openDAQ channel with
-    its own scaling) is shown as it is, so a preset never rescales it twice."""
-    if config.sensitivity is not None and source_unit == VOLTS:
-        return float(config.sensitivity), config.unit or f"{VOLTS}/{config.sensitivity:g}"
-    if config.sensitivity is not None and config.unit and source_unit != config.unit:
-        log.warning("spectrobot: the source delivers %r, not volts; sensitivity=%g is not applied and the "
-                    "image is in %r", source_unit, config.sensitivity, source_unit)
-    return None, source_unit
-
-
-def contiguous_runs(blocks: list[SampleBlock]) -> list[tuple[int, np.ndarray]]:
-    """Blocks joined into (first_index, samples) runs without gaps: one engine call per run, since each
-    call has a fixed cost (a tick often brings several small blocks at 200 kS/s)."""
-    runs: list[tuple[int, list[np.ndarray]]] = []
-    end = None
-    for block in blocks:
-        if runs and block.first_index == end:
-            runs[-1][1].append(block.data)
-        else:
-            runs.append((block.first_index, [block.data]))
-        end = block.end_index
-    return [(first, parts[0] if len(parts) == 1 else np.concatenate(parts)) for first, parts in runs]
+FIRST_FRAME_TIMEOUT_S = 1.0  # plus two frame periods: the first frame after the first samples
+HISTORY_LOG_S = 0.5  # waiting longer than this for a full image history is worth a log line
 
 
 @dataclass(frozen=True)
@@ -75,6 +48,7 @@ class FrameInfo:
     device_time: float  # device clock (s) at that sample
     lost_samples: int  # samples missing from the stream since connect() (drawn black)
     discontinuities: int  # times the device restarted its sample count (image started afresh)
+    columns: int = 0  # image columns made so far (>= width: the image shows a full history)
     source_stats: dict[str, Any] | None = None  # the backend's link counters, where it keeps them (Teensy)
 
 
@@ -84,23 +58,21 @@ class SpectrobotCamera(Camera):
     def __init__(self, config: SpectrobotCameraConfig) -> None:
         super().__init__(config)
         self.config = config
-        self.settings = config.spectrogram_settings()
-        self._source_cls = source_class(config.source)
-        self.spec, self.channel, self.channel_options = self._source_cls.spec_for(config.settings())
+        self.spectrogram = config.spectrogram_settings()
+        self._source_cls = config.source.source_class()
+        self.spec = config.source.spec()
+        self.channel, self.channel_options = config.source.channel, config.source.channel_options()
         self._source: Source | None = None
         self._sub: Subscription | None = None
         self._connected = False
-        self._fps = float(config.fps or 30)
+        self._fps = float(config.fps)
         self._cond = threading.Condition()
         self._frame: np.ndarray | None = None
         self._info: FrameInfo | None = None
         self._consumed = 0
         self._error: BaseException | None = None
-        self._scale: float | None = None  # samples are divided by it (volts -> the sensor's unit)
+        self._maker: FrameMaker | None = None
         self.unit: str | None = config.unit  # the image's physical unit, known once connected
-        # the blank ablation: everything runs as in training, only the published image is constant
-        shape = (self.settings.height, self.settings.width, 3)
-        self._blank = np.full(shape, config.blank_level, dtype=np.uint8) if config.blank else None
 
     def __str__(self) -> str:
         return f"SpectrobotCamera({self.spec.kind} {self.spec.address}, channel {self.channel!r})"
@@ -111,38 +83,66 @@ class SpectrobotCamera(Camera):
         return self._connected
 
     def connect(self, warmup: bool = True) -> None:
+        """Open the source (shared per device) and return once the first frame is ready. With `warmup`
+        (LeRobot's default) that first frame already shows a full image history, like every later one:
+        sources that can supply their recent past do so at once; for the others connect() waits for it
+        (about one image span, logged), then `warmup_s` more."""
         if self.is_connected:
             raise DeviceAlreadyConnectedError(f"{self} is already connected")
+        history = self.spectrogram.history if warmup else 0
         source = acquire_source(self.spec, self._source_cls)
+        sub = None
         try:
-            sub = source.subscribe(self.channel, self.channel_options, max_seconds=max(10.0, 2 * self.settings.seconds))
-            self._check_rate(sub)
+            sub = source.subscribe(self.channel, self.channel_options,
+                                   max_seconds=max(10.0, 2 * self.spectrogram.seconds), history=history)
+            check_rate(sub, self.config.sample_rate, str(self))
         except BaseException:
+            if sub is not None:
+                source.unsubscribe(sub)
             release_source(source)
             raise
-        self._scale, self.unit = sample_scaling(self.config, sub.unit)
+        self._maker = FrameMaker(self.config, sub.unit, str(self))
+        self.unit = self._maker.unit
         self._source, self._sub = source, sub
-        self._engine = StreamingSpectrogram(self.settings)
-        self._lost_before_reset = 0
-        self._discontinuities = 0
         self._frame, self._info, self._consumed, self._error = None, None, 0, None
         self._frames = 0
         self._connected = True
         frame_clock.join(self._fps, self._tick)
         try:
-            self._wait_for_frame(0, FIRST_FRAME_TIMEOUT_S + (self.config.warmup_s if warmup else 0.0))
+            self._wait_for_frame(0, FIRST_FRAME_TIMEOUT_S + 2.0 / self._fps)
+            if warmup:
+                self._wait_for_history()
+                if self.config.warmup_s:
+                    time.sleep(self.config.warmup_s)
         except BaseException:
             self.disconnect()
             raise
-        if warmup and self.config.warmup_s:
-            time.sleep(self.config.warmup_s)
 
-    def _check_rate(self, sub: Subscription) -> None:
-        want, got = self.config.sample_rate, sub.sample_rate
-        if abs(got - want) > RATE_TOLERANCE * want:
-            raise SourceConfigError(
-                f"{self}: the device delivers {got:g} S/s on {sub.channel.name!r} but sample_rate={want:g} "
-                f"was configured (tolerance {RATE_TOLERANCE:.1%}); set sample_rate: {got:g}")
+    def _wait_for_history(self) -> None:
+        """Block until the newest frame shows `width` columns made since connect()."""
+        s = self.spectrogram
+        with self._cond:
+            info = self._info
+        if info is None or info.columns >= s.width:
+            return
+        missing_s = (s.width - info.columns) * s.hop / s.sample_rate
+        bound = missing_s * 1.5 + FIRST_FRAME_TIMEOUT_S + 2.0 / self._fps
+        if missing_s > HISTORY_LOG_S:
+            log.info("%s: waiting %.1f s for a full %.2f s image history (n_fft %d at %g S/s), so that the first "
+                     "frame shows as much as every later one; connect(warmup=False) skips this",
+                     self, missing_s, s.seconds, s.n_fft, s.sample_rate)
+        deadline = time.perf_counter() + bound
+        with self._cond:
+            while self._info is None or self._info.columns < s.width:
+                if self._error is not None:
+                    raise self._error
+                remaining = deadline - time.perf_counter()
+                if remaining <= 0 or not self._connected:
+                    have = self._info.columns if self._info else 0
+                    raise TimeoutError(f"{self}: the image history did not fill within {bound:.1f} s "
+                                       f"({have} of {s.width} columns); is the device delivering "
+                                       f"{s.sample_rate:g} S/s?")
+                self._cond.wait(remaining)
 
     def disconnect(self) -> None:
         if not self.is_connected:
@@ -168,36 +168,30 @@ class SpectrobotCamera(Camera):
                 self._cond.notify_all()
             return
         if blocks:
-            for first_index, data in contiguous_runs(blocks):
+            for first_index, _, data in contiguous_runs([(b.first_index, None, b.data) for b in blocks]):
                 self._push(data, first_index)
             self._frames += 1
             self._publish(self._frames, blocks[-1])
 
     def _push(self, data: np.ndarray, first_index: int) -> None:
-        if self._scale is not None:
-            data = data / self._scale
-        try:
-            self._engine.push(data, first_index)
-        except ValueError:  # the device restarted its count: a new stream, a fresh image
-            log.warning("%s: sample index went back to %d; starting a new image", self, first_index)
-            self._lost_before_reset += self._engine.lost_samples
-            self._discontinuities += 1
-            self._engine.reset()
-            self._engine.push(data, first_index)
+        assert self._maker is not None
+        self._maker.push(data, first_index)
 
     def _publish(self, number: int, newest: Any) -> None:
-        s = self._engine
+        maker = self._maker
+        assert maker is not None
         last = newest.end_index - 1
         info = FrameInfo(
             frame=number,
             timestamp=time.perf_counter(),
             newest_index=last,
             device_time=newest.device_time + (len(newest.data) - 1) / newest.sample_rate,
-            lost_samples=self._lost_before_reset + s.lost_samples,
-            discontinuities=self._discontinuities,
+            lost_samples=maker.lost_samples,
+            discontinuities=maker.discontinuities,
+            columns=maker.columns,
             source_stats=dict(stats) if (stats := getattr(self._source, "stats", None)) else None,
         )
-        image = s.image() if self._blank is None else self._blank.copy()
+        image = maker.image()
         with self._cond:
             self._frame, self._info, self._error = image, info, None
             self._cond.notify_all()
@@ -228,7 +222,7 @@ class SpectrobotCamera(Camera):
         self._require_connected()
         with self._cond:
             current = self._info.frame if self._info else 0
-        return self._wait_for_frame(current, max(1.0, 10.0 / float(self.config.fps or 30)))
+        return self._wait_for_frame(current, max(1.0, 10.0 / self._fps))
 
     def async_read(self, timeout_ms: float = 200) -> np.ndarray:
         """The newest frame not yet returned by read/async_read, waiting up to `timeout_ms` for one."""
@@ -267,9 +261,9 @@ class SpectrobotCamera(Camera):
     def find_cameras() -> list[dict[str, Any]]:
         """Every source each backend can reach now; a backend whose SDK is missing is skipped."""
         found: list[dict[str, Any]] = []
-        for kind in SOURCE_TYPES:
+        for kind, config_cls in source_types().items():
             try:
-                found += source_class(kind).find()
+                found += config_cls.source_class().find()
             except ImportError as exc:
                 log.info("spectrobot source %r unavailable: %s", kind, exc)
             except Exception as exc:

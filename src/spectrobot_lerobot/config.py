@@ -1,84 +1,89 @@
-"""SpectrobotCameraConfig: one flat, validated description of a tactile camera.
+"""SpectrobotCameraConfig: the spectrogram, image and sensor settings of a tactile camera, plus its typed
+`source` (one config class per acquisition backend, chosen by `source.type`).
 
 `{type: spectrobot}` alone is complete: the simulated sensor at the paper's reference condition
-(20 kS/s, n_FFT 512, 0-10 kHz, 224 x 224 at 30 fps). Every setting is checked here, once, and a bad one
-raises a ValueError naming the field, the value and what is allowed.
+(20 kS/s, n_FFT 512, 0-10 kHz, 224 x 224 at 30 fps). Every setting is checked where it is declared,
+once, and a bad one raises a ValueError naming the field (`n_fft=...`, `source.port=...`), the value and
+what is allowed:
+
+    tactile:
+      type: spectrobot
+      sensor: iepe_dragonfly
+      source: {type: opendaq, connection: "daq.nd://192.168.1.20", channel: AI0, sample_rate: 20000}
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
+import draccus
 from lerobot.cameras.configs import CameraConfig
 
+from .checks import bool_problem, number_problem, text_problem
 from .dsp.spectrogram import SpectrogramSettings, settings_problems
-from .sensors import chain_for_source, sensor_preset
-from .sources.base import SOURCE_TYPES, source_class
+from .sensors import sensor_preset
+from .sources import SimulatedSourceConfig, SourceConfig
 
 SPECTROGRAM_FIELDS = ("n_fft", "f_min", "f_max", "db_min", "db_max", "window", "tukey_alpha", "width", "height")
+DEFAULT_DB_WINDOW = (-110.0, -40.0)
+MAX_FPS = 240
+MAX_WARMUP_S = 600.0
 
 
 @CameraConfig.register_subclass("spectrobot")
 @dataclass(kw_only=True)
 class SpectrobotCameraConfig(CameraConfig):
-    # where the samples come from
-    source: str = "simulated"
-    channel: int | str = 0  # index, or the device's channel/signal name
-    sample_rate: float = 20_000.0  # S/s; checked against what the device really delivers
-    # the spectrogram (see README: "The spectrogram")
-    n_fft: int = 512
-    f_min: float = 0.0
-    f_max: float | None = None  # None: the sensor preset's band top, else Nyquist, sample_rate / 2
-    db_min: float | None = None  # dB re 1 unit^2/Hz -> pixel 0; None: the sensor preset's, else -110
-    db_max: float | None = None  # -> pixel 255; None: the sensor preset's, else -40
-    window: str = "tukey"
-    tukey_alpha: float = 0.25
+    # where the samples come from (README: Sources); the default is the simulated sensor
+    source: SourceConfig = field(default_factory=SimulatedSourceConfig)
+    # the spectrogram (README: The spectrogram)
+    n_fft: int = 512  # FFT length, a power of two; hop n_fft/2 (50 % overlap)
+    f_min: float = 0.0  # Hz, bottom of the band shown
+    f_max: float | None = None  # Hz, top of the band; None: the sensor preset's band top, else Nyquist
+    db_min: float | None = None  # dB re 1 unit^2/Hz mapped to pixel 0; None: the sensor preset's, else -110
+    db_max: float | None = None  # dB re 1 unit^2/Hz mapped to pixel 255; None: the sensor preset's, else -40
+    window: str = "tukey"  # PSD window: tukey or hann
+    tukey_alpha: float = 0.25  # the Tukey window's taper fraction
     # the image (CameraConfig's own fields, with the paper's defaults)
-    fps: int | None = 30
-    width: int | None = 224
-    height: int | None = 224
-    # simulated source
-    seed: int = 0
-    paced: bool = True  # False: as fast as the consumer takes samples (tests, benchmarks)
-    # openDAQ source
-    connection: str = ""  # openDAQ connection string, e.g. daq.nd://192.168.1.20
-    channel_properties: dict[str, Any] = field(default_factory=dict)
-    device_properties: dict[str, Any] = field(default_factory=dict)
-    # Teensy 4.1 + ADS8688 source
-    port: str = ""  # serial port, e.g. /dev/ttyACM0
-    range: float = 10.24  # ADS8688 input range in V (see README: Teensy)
-    unipolar: bool = False
+    fps: int | None = 30  # frames per second
+    width: int | None = 224  # time columns
+    height: int | None = 224  # frequency rows
     # the sensor (README: Sensor presets): a preset fills the fields above and below that are left at None
     sensor: str | None = None  # one of sensors.SENSORS, e.g. iepe_dragonfly
     sensitivity: float | None = None  # V per unit; applied only to sources that deliver volts
     unit: str | None = None  # the physical unit after the sensitivity conversion
     # the camera
-    warmup_s: float = 0.0  # extra time connect() waits after the first frame
+    warmup_s: float = 0.0  # extra time connect() waits after the first full frame
     blank: bool = False  # ablation: connect and stream as usual, but every frame is a constant image
     blank_level: int = 0  # the blank image's grey level, 0..255
 
     def __post_init__(self) -> None:
-        problems: list[str] = self._apply_sensor_preset()
-        if self.source not in SOURCE_TYPES:
-            problems.append(f"source={self.source!r} is invalid: allowed {sorted(SOURCE_TYPES)}")
-        if not isinstance(self.fps, int) or isinstance(self.fps, bool) or self.fps <= 0:
-            problems.append(f"fps={self.fps!r} is invalid: it must be a positive whole number of frames per second")
-        if not isinstance(self.channel, int | str) or isinstance(self.channel, bool):
-            problems.append(f"channel={self.channel!r} is invalid: give an index or a channel name")
-        if self.warmup_s < 0:
-            problems.append(f"warmup_s={self.warmup_s!r} is invalid: it must be >= 0 seconds")
+        problems: list[str] = []
+        if not isinstance(self.source, SourceConfig):
+            problems.append(f"source={self.source!r} is invalid: give a mapping with the source's type, e.g. "
+                            f"{{type: teensy, port: /dev/ttyACM0}}; types: {', '.join(sorted(source_names()))}")
+        else:
+            problems += self._apply_sensor_preset()
+        if (msg := number_problem("fps", self.fps, 1, MAX_FPS, integer=True)) is not None:
+            problems.append(msg + " frames per second")
+        if (msg := number_problem("warmup_s", self.warmup_s, 0, MAX_WARMUP_S, unit="s")) is not None:
+            problems.append(msg)
         problems += self._sensor_problems()
-        problems += settings_problems(self.spectrogram_values())
         if not problems:
-            problems += source_class(self.source).settings_problems(self.settings())
+            problems += settings_problems(self._spectrogram_values())
         if problems:
             raise ValueError("Invalid spectrobot camera config: " + "; ".join(problems))
 
+    @property
+    def sample_rate(self) -> float:
+        """The source's rate (S/s), which the spectrogram's frequency axis is built on."""
+        return float(self.source.sample_rate)
+
     def _apply_sensor_preset(self) -> list[str]:
-        """Fill the preset fields left at None: from the `sensor` preset (its chain picked by `source`),
+        """Fill the preset fields left at None: from the `sensor` preset (its chain picked by the source),
         else the package defaults. An explicitly given value always wins."""
-        defaults: dict[str, Any] = {"db_min": -110.0, "db_max": -40.0}
+        defaults: dict[str, Any] = dict(zip(("db_min", "db_max"), DEFAULT_DB_WINDOW, strict=True))
         problems = []
         if self.sensor is not None:
             try:
@@ -86,12 +91,10 @@ class SpectrobotCameraConfig(CameraConfig):
             except ValueError as exc:
                 problems.append(str(exc))
             else:
-                chain = preset.chain(chain_for_source(self.source))
-                fs = self.sample_rate
-                nyquist = fs / 2.0 if isinstance(fs, int | float) and fs > 0 else None
+                chain = preset.chain(self.source.chain)
+                nyquist = self.source.sample_rate / 2.0
                 defaults = {"db_min": chain.db_min, "db_max": chain.db_max, "unit": preset.unit,
-                            "sensitivity": preset.sensitivity,
-                            "f_max": chain.f_max if nyquist is None else min(chain.f_max, nyquist)}
+                            "sensitivity": preset.sensitivity, "f_max": min(chain.f_max, nyquist)}
         for name, value in defaults.items():
             if getattr(self, name) is None:
                 setattr(self, name, value)
@@ -99,26 +102,64 @@ class SpectrobotCameraConfig(CameraConfig):
 
     def _sensor_problems(self) -> list[str]:
         problems = []
-        s = self.sensitivity
-        if s is not None and (isinstance(s, bool) or not isinstance(s, int | float) or not 0 < s < float("inf")):
-            problems.append(f"sensitivity={s!r} is invalid: it must be a positive number of volts per unit")
-        if self.unit is not None and (not isinstance(self.unit, str) or not self.unit.strip()):
-            problems.append(f"unit={self.unit!r} is invalid: give the physical unit's symbol, e.g. 'g', 'N', 'um/m'")
-        level = self.blank_level
-        if isinstance(level, bool) or not isinstance(level, int) or not 0 <= level <= 255:
-            problems.append(f"blank_level={level!r} is invalid: it must be a whole grey level from 0 to 255")
+        if self.sensitivity is not None and (msg := number_problem("sensitivity", self.sensitivity, 0,
+                                                                   low_open=True, unit="V per unit")) is not None:
+            problems.append(msg)
+        if self.unit is not None and (msg := text_problem("unit", self.unit, "the physical unit's symbol, e.g. "
+                                                          "'g', 'N', 'um/m'")) is not None:
+            problems.append(msg)
+        for msg in (bool_problem("blank", self.blank), number_problem("blank_level", self.blank_level, 0, 255,
+                                                                      integer=True)):
+            if msg is not None:
+                problems.append(msg + (" grey level" if "blank_level" in msg else ""))
         return problems
 
-    def spectrogram_values(self) -> dict[str, Any]:
+    def _spectrogram_values(self) -> dict[str, Any]:
         values = {name: getattr(self, name) for name in SPECTROGRAM_FIELDS}
-        values["sample_rate"] = self.sample_rate
+        values["sample_rate"] = self.source.sample_rate
         return values
 
     def spectrogram_settings(self) -> SpectrogramSettings:
-        return SpectrogramSettings(**self.spectrogram_values())
+        return SpectrogramSettings(**self._spectrogram_values())
 
-    def settings(self) -> dict[str, Any]:
-        """All fields as a plain mapping, as the source backends read them."""
-        values = asdict(self)
-        values["type"] = self.type
+
+def source_names() -> list[str]:
+    return list(SourceConfig.get_known_choices())  # type: ignore[attr-defined]
+
+
+def camera_config(values: Mapping[str, Any] | SpectrobotCameraConfig | None = None,
+                  default_source: str | None = None) -> SpectrobotCameraConfig:
+    """A camera config from a mapping as written in YAML or `--robot.cameras` (nested `source` included),
+    decoded with draccus like LeRobot's own configs; `default_source` is the source type when the mapping
+    names none."""
+    if isinstance(values, SpectrobotCameraConfig):
         return values
+    raw = dict(values or {})
+    if raw.pop("type", "spectrobot") != "spectrobot":
+        raise ValueError("Invalid spectrobot camera config: type must be spectrobot")
+    if default_source is not None:
+        source = raw.get("source")
+        if source is None:
+            raw["source"] = {"type": default_source}
+        elif isinstance(source, Mapping) and "type" not in source:
+            raw["source"] = {"type": default_source, **source}
+    try:
+        return draccus.decode(SpectrobotCameraConfig, raw)
+    except (draccus.utils.ParsingError, TypeError) as exc:
+        raise ValueError(config_error_message(exc)) from None
+
+
+def config_error_message(exc: BaseException) -> str:
+    """The useful line of a draccus failure: its decoding message (it names the field) or, when a config's
+    own check refused a value, that message (draccus wraps it in a ParsingError)."""
+    chain: BaseException | None = exc
+    while chain is not None:
+        if isinstance(chain, draccus.utils.DecodingError):
+            return str(chain).splitlines()[0].replace('"<class ', "").strip()
+        if "are not valid for SpectrobotCameraConfig" in str(chain):
+            return (f"{chain}: the acquisition settings (sample_rate, channel, port, connection, ...) belong to "
+                    "the source, e.g. source: {type: simulated, sample_rate: 200000}")
+        if not isinstance(chain, draccus.utils.ParsingError):
+            return str(chain)
+        chain = chain.__cause__ or chain.__context__
+    return str(exc)

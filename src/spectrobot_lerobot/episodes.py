@@ -5,8 +5,10 @@ episodes (a `lerobot-eval --output_dir`, a rollout dataset's root):
 
     {"episode": 3, "true": "7_nuts", "chosen": "7_spacers", "success": false, "condition": "dragonfly"}
 
+`episode` is the number the dataset (or lerobot-eval) gives the episode: 0, 1, 2, ... in order.
 `chosen: null` means the box never reached a bin (grasp failure, dropped): a failure, and not part of the
-confusion matrix. `condition` is optional; readers default it to the name of the file's folder.
+confusion matrix. Optional: `condition` (readers default it to the name of the file's folder), `seed`
+(the reset seed lerobot-eval gave the env), `steps` (control steps the episode ran).
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ class EpisodeLabel:
     chosen: str | None  # the bin the box was delivered to; None: never delivered
     success: bool
     condition: str | None = None
+    seed: int | None = None
+    steps: int | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.episode, bool) or not isinstance(self.episode, int) or self.episode < 0:
@@ -43,15 +47,17 @@ class EpisodeLabel:
                              f"{self.chosen!r}; a success is a delivery to the box's own bin")
         if self.condition is not None and not isinstance(self.condition, str):
             raise ValueError(f"condition={self.condition!r} is invalid: it must be a string")
+        for name in ("seed", "steps"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 0):
+                raise ValueError(f"{name}={value!r} is invalid: it must be a whole number >= 0 or absent")
 
     @property
     def delivered(self) -> bool:
         return self.chosen is not None
 
     def to_json(self) -> str:
-        values = asdict(self)
-        if values["condition"] is None:
-            del values["condition"]
+        values = {k: v for k, v in asdict(self).items() if v is not None or k == "chosen"}
         return json.dumps(values)
 
 
@@ -62,10 +68,11 @@ def episodes_file(path: str | Path) -> Path:
 
 
 def write_episode(path: str | Path, episode: int, true: str, chosen: str | None, success: bool | None = None,
-                  condition: str | None = None) -> EpisodeLabel:
+                  condition: str | None = None, seed: int | None = None, steps: int | None = None) -> EpisodeLabel:
     """Append one episode's label to `path` (a folder or a .jsonl file), creating it if needed.
     `success` defaults to "delivered to the box's own bin"."""
-    label = EpisodeLabel(episode, true, chosen, chosen == true if success is None else success, condition)
+    label = EpisodeLabel(episode, true, chosen, chosen == true if success is None else success, condition, seed,
+                         steps)
     target = episodes_file(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     with target.open("a", encoding="utf-8") as f:
@@ -103,7 +110,7 @@ def read_episodes(paths: str | Path | Iterable[str | Path]) -> list[EpisodeLabel
                 values = json.loads(line)
                 if not isinstance(values, dict):
                     raise ValueError("each line must be a JSON object")
-                unknown = set(values) - {"episode", "true", "chosen", "success", "condition"}
+                unknown = set(values) - {"episode", "true", "chosen", "success", "condition", "seed", "steps"}
                 if unknown:
                     raise ValueError(f"unknown keys {sorted(unknown)}")
                 values.setdefault("condition", None)

@@ -103,17 +103,9 @@ SENSORS: dict[str, SensorPreset] = {p.name: p for p in (
         evaluated_on_teensy=True),
 )}
 
-#: Where presets come from for each source; any other source (simulated, ...) uses the `daq` chain.
-SOURCE_CHAINS: dict[str, str] = {"teensy": "teensy"}
-
-
 def sensor_preset(name: str) -> SensorPreset:
     """The preset called `name`; a ValueError lists the allowed names otherwise."""
     try:
         return SENSORS[name]
     except (KeyError, TypeError):
         raise ValueError(f"sensor={name!r} is invalid: allowed {sorted(SENSORS)}") from None
-
-
-def chain_for_source(source: str) -> str:
-    return SOURCE_CHAINS.get(source, "daq")

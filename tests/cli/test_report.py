@@ -81,13 +81,27 @@ def test_report_matches_scipy_counts_grasp_failures_and_draws_the_bars(tmp_path)
     assert (inside == BAR_COLOR).all()
 
 
-def test_a_disagreeing_eval_info_is_reported(tmp_path, capsys):
+def test_a_disagreeing_eval_info_is_reported_episode_by_episode(tmp_path, capsys):
     write_plan(tmp_path)
-    (tmp_path / "blank" / "eval_info.json").write_text(json.dumps({"per_episode": [{"success": True}] * 80}))
+    info = [{"episode_ix": i, "success": i == 5} for i in range(79)] + [{"episode_ix": 80, "success": False}]
+    (tmp_path / "blank" / "eval_info.json").write_text(json.dumps({"per_episode": info}))
     assert run_main(main, [str(tmp_path / "blank" / EPISODES_FILENAME), "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert "labels disagree" in out and "80/80 in eval_info.json" in out
-    assert json.loads((tmp_path / "report.json").read_text())["warnings"]
+    assert "labels disagree" in out and "1/80 in eval_info.json" in out
+    assert "success differs in episode(s) 5" in out
+    assert "no label for eval episode(s) 80" in out and "labels for episode(s) 79 that eval_info.json" in out
+    check = json.loads((tmp_path / "report.json").read_text())["eval_info_checks"][0]
+    assert (check["disagreeing_episodes"], check["missing_labels"], check["extra_labels"]) == ([5], [80], [79])
+
+
+def test_the_same_counts_in_other_episodes_do_not_agree(tmp_path, capsys):
+    # equal totals are not enough: which episode succeeded must match
+    write_episode(tmp_path, 0, "empty", "empty")
+    write_episode(tmp_path, 1, "7_nuts", None)
+    (tmp_path / "eval_info.json").write_text(json.dumps(
+        {"per_task": [{"metrics": {"successes": [False, True]}}]}))
+    assert run_main(main, [str(tmp_path), "--out", str(tmp_path)]) == 0
+    assert "success differs in episode(s) 0, 1" in capsys.readouterr().out
 
 
 def test_no_labels_is_a_usage_error(tmp_path, capsys):

@@ -174,10 +174,22 @@ def test_area_weights_preserve_a_constant_and_cover_every_bin():
 @pytest.mark.parametrize(("field", "value", "allowed"), [
     ("n_fft", 500, "power of two"), ("n_fft", 8, "16 to 65536"), ("f_max", 12_000, "Nyquist"),
     ("f_min", 10_000, "below f_max"), ("db_min", -30, "db_min must be below db_max"),
-    ("window", "blackman", "tukey"), ("width", 0, "positive"), ("height", -3, "positive"),
-    ("tukey_alpha", 2.0, "[0, 1]"), ("sample_rate", 0, "positive"),
+    ("window", "blackman", "tukey"), ("width", 0, "from 1 to 4096"), ("height", -3, "from 1 to 4096"),
+    ("height", 5000, "from 1 to 4096"), ("width", 2.5, "whole number"), ("tukey_alpha", 2.0, "from 0 to 1"),
+    ("sample_rate", 0, "from 100 to 1e+07"), ("sample_rate", float("inf"), "from 100 to 1e+07"),
+    ("sample_rate", 1e-300, "from 100"),
+    ("db_min", float("nan"), "finite"), ("db_max", float("inf"), "finite"), ("db_min", "-100", "finite"),
+    ("f_min", "0", "finite number"), ("f_max", float("nan"), "finite"), ("n_fft", 512.0, "power of two"),
+    ("n_fft", True, "power of two"), ("tukey_alpha", float("nan"), "from 0 to 1"),
 ])
 def test_invalid_settings_name_the_field_and_what_is_allowed(field, value, allowed):
     with pytest.raises(ValueError) as err:
         SpectrogramSettings(**{field: value})
     assert field in str(err.value) and allowed in str(err.value)
+
+
+def test_an_image_too_long_for_memory_or_for_patience_is_refused():
+    with pytest.raises(ValueError, match="more than 16777216"):
+        SpectrogramSettings(n_fft=8192, width=4096, sample_rate=200_000)
+    with pytest.raises(ValueError, match="would span 5123 s, more than 600 s"):
+        SpectrogramSettings(n_fft=512, width=2000, sample_rate=100)

@@ -58,7 +58,30 @@ def test_train_rollout_and_eval_outputs(workdir: Path):
     assert "observation.images.tactile" in policy.config.input_features
     info = json.loads((workdir / "rollout_dataset" / "meta" / "info.json").read_text())
     assert info["total_episodes"] == 1 and "observation.images.tactile" in info["features"]
+    rollout = read_episodes([workdir / "rollout"])
+    assert [e.episode for e in rollout] == [0]  # no phantom box from the start-up or the return home
     result = json.loads((workdir / "eval" / "eval_info.json").read_text())
     assert result["overall"]["n_episodes"] == 1 and "pc_success" in result["overall"]
     labels = read_episodes([workdir / "eval"])
     assert len(labels) == 1 and labels[0].chosen is None and not labels[0].success  # 3 steps learn nothing
+    assert (labels[0].episode, labels[0].seed) == (0, 1000)  # numbered like eval's own episodes
+    from spectrobot_lerobot.cli.report import build_report
+
+    assert build_report([str(workdir / "eval")])["eval_info_checks"][0]["agrees"]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(660)
+def test_sim_dataset_writes_what_lerobot_record_writes(workdir: Path, tmp_path: Path):
+    recorded = json.loads((workdir / "dataset" / "meta" / "info.json").read_text())
+    root = tmp_path / "sim"
+    out = subprocess.run([str(Path(sys.executable).parent / "spectrobot-sim-dataset"), f"--root={root}",
+                          "--episodes=1", "--episode_time_s=1", "--jobs=1", "--progress=false"],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    generated = json.loads((root / "meta" / "info.json").read_text())
+    for info in (recorded, generated):
+        for feature in info["features"].values():
+            feature.get("info", {}).clear()  # the codec settings differ on purpose (lossless here)
+    assert generated["features"] == recorded["features"]
+    assert (generated["fps"], generated["robot_type"]) == (recorded["fps"], recorded["robot_type"])

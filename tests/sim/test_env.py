@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -60,3 +62,46 @@ def test_first_tactile_frame_has_a_full_history_like_the_recording():
 def test_bad_tactile_settings_fail_at_configuration():
     with pytest.raises(ValueError, match="n_fft"):
         ShakeSortEnvConfig(tactile={"n_fft": 100})
+
+
+SETTINGS = [
+    {},
+    {"n_fft": 64, "f_max": 6_000.0, "db_min": -105.0, "db_max": -60.0, "width": 96, "height": 48},
+    {"blank": True, "blank_level": 77},
+    {"window": "hann", "sensor": "iepe_accelerometer", "n_fft": 256},
+]
+
+
+@pytest.mark.parametrize("tactile", SETTINGS, ids=["default", "short-band-window", "blank", "hann-preset"])
+def test_env_frames_equal_the_recording_cameras_frames(tactile):
+    """The env's tactile image and a live spectrobot camera on the same world samples, step by step."""
+    from spectrobot_lerobot import SpectrobotCamera
+    from spectrobot_lerobot.config import camera_config
+    from spectrobot_lerobot.sim.world import drop_world, get_world
+
+    env = ShakeSortEnv(tactile=tactile)
+    obs, _ = env.reset(seed=3)
+    world = get_world("env-vs-camera", seed=0, stream=3 + 1)  # the env's world for episode 3
+    world.sync = lambda: None  # this test drives the world, in simulated time like the env
+    camera = SpectrobotCamera(camera_config({**tactile, "source": {"type": "sim_world", "world": "env-vs-camera"}}))
+    camera.connect()  # the fresh world idles for one image history, as the env's does before the box
+    try:
+        ep = world.begin_episode(3)
+        for step in range(120):
+            deadline = time.monotonic() + 2.0
+            while camera.frame_info.newest_index < world.synth.index - 1 and time.monotonic() < deadline:
+                time.sleep(0.002)  # the camera's next tick takes the samples of this step
+            np.testing.assert_array_equal(camera.read_latest(), obs["pixels"]["tactile"], err_msg=f"step {step}")
+            action = expert_action(env.episode, env.world.time, 0)
+            np.testing.assert_array_equal(action, expert_action(ep, world.time, 0))
+            obs, *_ = env.step(action)
+            world.set_targets(action)
+            world.step(1 / 30)
+        if tactile.get("blank"):
+            assert (obs["pixels"]["tactile"] == 77).all()
+        else:
+            assert obs["pixels"]["tactile"][:, :, 0].std() > 2  # a real spectrogram, not a constant
+    finally:
+        camera.disconnect()
+        drop_world("env-vs-camera")
+        env.close()

@@ -1,7 +1,10 @@
-"""The simulated SO-101 robot and the expert teleoperator, with an ordinary spectrobot camera on sim_world."""
+"""The simulated SO-101 robot and the expert teleoperator, with an ordinary spectrobot camera on sim_world;
+episodes inferred from LeRobot's control loops, one label per episode, numbered as the dataset numbers them."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import time
 
 import pytest
@@ -11,28 +14,54 @@ from spectrobot_lerobot.config import SpectrobotCameraConfig
 from spectrobot_lerobot.episodes import read_episodes
 from spectrobot_lerobot.sim import SpectrobotSimExpert, SpectrobotSimExpertConfig, SpectrobotSimSO101
 from spectrobot_lerobot.sim.robot import SpectrobotSimSO101Config
+from spectrobot_lerobot.sim.world_source import SimWorldSourceConfig
 from spectrobot_lerobot.sources import open_sources
+
+FPS = 30
+
+
+def make(tmp_path, gap: float = 0.25, **cams) -> tuple[SpectrobotSimSO101, SpectrobotSimExpert]:
+    robot = SpectrobotSimSO101(SpectrobotSimSO101Config(cameras=cams, labels_path=tmp_path / "labels.jsonl",
+                                                        episode_gap_s=gap))
+    return robot, SpectrobotSimExpert(SpectrobotSimExpertConfig())
+
+
+def control_loop(robot, teleop, seconds: float) -> dict:
+    """LeRobot's record/rollout loop: observation, action, sleep to the next tick."""
+    obs: dict = {}
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        start = time.perf_counter()
+        obs = robot.get_observation()
+        robot.send_action(teleop.get_action())
+        time.sleep(max(0.0, 1 / FPS - (time.perf_counter() - start)))
+    return obs
+
+
+@pytest.fixture
+def cpu_burner():
+    """Both cores busy with other work, as on a loaded lab PC."""
+    procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+    yield
+    for p in procs:
+        p.kill()
+        p.wait()
 
 
 @pytest.mark.timeout(60)
 def test_robot_with_expert_records_a_live_tactile_stream(tmp_path):
-    labels = tmp_path / "labels.jsonl"
-    robot = SpectrobotSimSO101(SpectrobotSimSO101Config(
-        cameras={"tactile": SpectrobotCameraConfig(source="sim_world")}, labels_path=labels, episode_gap_s=0.25))
-    teleop = SpectrobotSimExpert(SpectrobotSimExpertConfig())
+    robot, teleop = make(tmp_path, tactile=SpectrobotCameraConfig(source=SimWorldSourceConfig()))
     teleop.connect()
+    t0 = time.perf_counter()
     robot.connect()
     try:
+        assert time.perf_counter() - t0 < 2.0  # the world's idle history is made, not waited for
         assert isinstance(robot.cameras["tactile"], SpectrobotCamera)
         assert open_sources() == {("sim_world", "default"): 1}  # the camera hears the robot's world
         assert set(robot.observation_features) == {*robot.action_features, "top", "tactile"}
-        start = time.monotonic()
-        frames = []
-        while time.monotonic() - start < 4.0:
-            obs = robot.get_observation()
-            robot.send_action(teleop.get_action())
-            frames.append(obs["tactile"])
-            time.sleep(1 / 30)
+        first = robot.get_observation()["tactile"]
+        assert (first[:, :, 0].max(axis=0) > 0).all()  # the first frame shows a full history
+        obs = control_loop(robot, teleop, 4.0)
         assert obs["top"].shape == (96, 128, 3) and obs["tactile"].shape == (224, 224, 3)
         assert robot.world.episode.held  # the expert has grasped the box by now
         info = robot.cameras["tactile"].frame_info
@@ -44,7 +73,63 @@ def test_robot_with_expert_records_a_live_tactile_stream(tmp_path):
         robot.disconnect()
         teleop.disconnect()
     assert open_sources() == {}
-    assert [e.episode for e in read_episodes([labels])] == [0]
+    assert [e.episode for e in read_episodes([tmp_path / "labels.jsonl"])] == [0]
+
+
+def record_like(robot, teleop, episodes: int) -> None:
+    """lerobot-record: episode loop, reset loop (same box), save pause; no reset after the last one."""
+    robot.connect()
+    for k in range(episodes):
+        control_loop(robot, teleop, 1.0)
+        if k < episodes - 1:
+            control_loop(robot, teleop, 0.3)
+        time.sleep(0.5)  # save_episode
+    robot.disconnect()
+
+
+def rollout_like(robot, teleop, episodes: int) -> None:
+    """lerobot-rollout: an observation at start-up, a pause (policy loading), episodes with save pauses,
+    then the return to the start pose (one observation, a burst of 50 Hz actions) and disconnect."""
+    robot.connect()
+    start = {k: v for k, v in robot.get_observation().items() if k.endswith(".pos")}
+    time.sleep(0.6)
+    for _ in range(episodes):
+        control_loop(robot, teleop, 1.0)
+        time.sleep(0.5)
+    robot.get_observation()
+    for _ in range(25):
+        robot.send_action(start)
+        time.sleep(0.02)
+    robot.disconnect()
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("loop", [record_like, rollout_like], ids=["record", "rollout"])
+def test_one_label_per_episode_numbered_like_the_dataset_even_under_load(tmp_path, loop, cpu_burner):
+    robot, teleop = make(tmp_path)
+    teleop.connect()
+    try:
+        loop(robot, teleop, 3)
+        loop(robot, teleop, 1)  # reconnecting starts the numbering again, as a new dataset would
+    finally:
+        teleop.disconnect()
+    labels = read_episodes([tmp_path / "labels.jsonl"])
+    assert [e.episode for e in labels] == [0, 1, 2, 0]
+    assert all(e.steps >= 0.9 * FPS for e in labels)  # no phantom: the start-up observation and the return home
+
+
+def test_a_robot_reconnects_to_the_same_world_its_camera_hears(tmp_path):
+    robot, teleop = make(tmp_path, tactile=SpectrobotCameraConfig(source=SimWorldSourceConfig(), width=32))
+    teleop.connect()
+    try:
+        for _ in range(2):
+            robot.connect()
+            source = robot.cameras["tactile"]._source
+            assert source.world is robot.world  # one world: the robot's motion is what the camera hears
+            control_loop(robot, teleop, 0.2)
+            robot.disconnect()
+    finally:
+        teleop.disconnect()
 
 
 def test_expert_without_its_robot_says_which_world_is_missing():

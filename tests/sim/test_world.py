@@ -1,44 +1,106 @@
-"""The simulated world: deterministic, the expert sorts every class, and only vibration tells them apart."""
+"""The simulated world as an instrument: physics that follows the commanded motion (not the control rate),
+an expert that is content-blind until its decision, and contents that only the vibration tells apart."""
 
 from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
 
-from spectrobot_lerobot.sim.expert import Plan, expert_action
+from spectrobot_lerobot.sim.expert import (
+    CARRY_PITCH,
+    CARRY_Z,
+    GRASP_PITCH,
+    GRASP_Z,
+    HOVER_Z,
+    PHASE_NAMES,
+    SHAKE_M,
+    Plan,
+    expert_action,
+    expert_point,
+)
 from spectrobot_lerobot.sim.vibration import CONTENTS, MODES_HZ, Rattle
-from spectrobot_lerobot.sim.world import CLASSES, World
+from spectrobot_lerobot.sim.world import BIN_R, BOX_PAN_DEG, BOX_R, CLASSES, HOME_TIP, World, reach_fraction
 
 FS = 20_000.0
+G = 9.81
 
 
-def run_episode(index: int, seed: int = 0) -> tuple[World, np.ndarray, list]:
-    """One expert episode stepped at 30 fps; returns the world, its samples and the impacts."""
+@dataclass
+class Run:
+    world: World
+    plan: Plan
+    fps: float
+    times: list = field(default_factory=list)  # world time of every physics step
+    accel: list = field(default_factory=list)  # the held box's vertical acceleration, m/s^2 (0 when not held)
+    speeds: list = field(default_factory=list)  # |joint speed| per physics step, deg/s
+    impacts: list = field(default_factory=list)
+    samples: list = field(default_factory=list)
+    actions: list = field(default_factory=list)  # per control step: (action, joints, top image)
+
+    @property
+    def episode(self):
+        return self.world.episode
+
+    def relative(self) -> np.ndarray:
+        return np.array(self.times) - self.episode.start_time
+
+    def durations(self) -> tuple[float, ...]:
+        return self.plan.durations_for(self.episode.content, self.episode.origin)
+
+    def phase_mask(self, name: str, margin: float = 0.0) -> np.ndarray:
+        ends = np.cumsum(self.durations())
+        i = PHASE_NAMES.index(name)
+        start = ends[i - 1] if i else 0.0
+        t = self.relative()
+        return (t >= start - margin) & (t < ends[i] + margin)
+
+
+def run_episode(index: int, seed: int = 0, fps: float = 30.0, content: str | None = None,
+                record_steps: bool = False, extra_s: float = 0.3) -> Run:
+    """One expert episode with the world stepped at the control rate `fps` (the env's way)."""
     world = World(seed, FS)
     ep = world.begin_episode(index)
-    impacts: list = []
-    step = ep.rattle.step
+    if content is not None:  # the same episode with other contents: only the rattle differs
+        ep.content = content
+        ep.rattle = Rattle(content, np.random.default_rng([seed, index, 23]))
+    run = Run(world, Plan.draw(seed, index), fps)
+    physics = world._physics
 
-    def spy(*args):
-        out = step(*args)
-        impacts.extend(out)
+    def spy(dt: float) -> list:
+        out = physics(dt)
+        run.times.append(world.time)
+        run.accel.append(world.box_accel if ep.held else 0.0)
+        run.speeds.append(np.abs(world.qd).copy())
+        run.impacts.extend(out)
         return out
 
-    ep.rattle.step = spy
-    chunks = []
-    for _ in range(int(Plan.draw(seed, index).total * 30) + 15):
-        world.set_targets(expert_action(ep, world.time, seed))
-        chunks.append(world.step(1 / 30))
-    return world, np.concatenate(chunks), impacts
+    world._physics = spy
+    for _ in range(int((sum(run.durations()) + extra_s) * fps)):
+        action = expert_action(ep, world.time, seed)
+        if record_steps:
+            run.actions.append((action, world.joints(), world.render_top()))
+        world.set_targets(action)
+        run.samples.append(world.step(1.0 / fps))
+    return run
+
+
+def commanded_accel(run: Run) -> np.ndarray:
+    """The vertical acceleration the commanded tip path implies, at every physics step."""
+    t = np.array(run.times)
+    z = np.array([expert_point(run.episode, tt, 0)[2] for tt in t])
+    return np.gradient(np.gradient(z, t), t)
 
 
 @pytest.fixture(scope="module")
-def episodes() -> dict[str, tuple[World, np.ndarray, list]]:
-    out = {}
-    for index in range(4):
-        world, x, impacts = run_episode(index)
-        out[world.episode.content] = (world, x, impacts)
-    return out
+def runs() -> dict[int, Run]:
+    return {i: run_episode(i) for i in range(8)}
+
+
+def strong(impacts: list, level: float = 0.01) -> int:
+    return sum(1 for i in impacts if i.amplitude > level)
 
 
 def test_every_four_episodes_cover_the_four_classes():
@@ -47,41 +109,119 @@ def test_every_four_episodes_cover_the_four_classes():
     assert sorted(world.content_of(i) for i in range(4, 8)) == sorted(CLASSES)
 
 
-def test_the_expert_picks_shakes_and_delivers_every_class_to_its_bin(episodes):
-    assert set(episodes) == set(CLASSES)
-    for content, (world, _, _) in episodes.items():
-        ep = world.episode
-        assert ep.lifted and ep.released and ep.delivered == content and ep.success
+def test_the_expert_picks_shakes_and_delivers_every_class_to_its_bin(runs):
+    assert {r.episode.content for r in runs.values()} == set(CLASSES)
+    for run in runs.values():
+        ep = run.episode
+        assert ep.lifted and ep.released and ep.delivered == ep.content and ep.success
+
+
+def test_every_pose_of_the_expert_is_well_inside_the_arms_reach():
+    # a stretched arm is singular: its joints would whip, and the box's motion would not be the commanded one
+    worst = 0.0
+    for r in np.linspace(*BOX_R, 5):
+        for pan in np.radians(np.linspace(-BOX_PAN_DEG, BOX_PAN_DEG, 5)):
+            x, y = r * math.cos(pan), r * math.sin(pan)
+            for z, pitch in ((HOVER_Z, GRASP_PITCH), (GRASP_Z, GRASP_PITCH), (CARRY_Z + SHAKE_M[1], CARRY_PITCH),
+                             (CARRY_Z - SHAKE_M[1], CARRY_PITCH)):
+                worst = max(worst, reach_fraction(x, y, z, pitch))
+    worst = max(worst, reach_fraction(*HOME_TIP), reach_fraction(BIN_R, 0, CARRY_Z, CARRY_PITCH))
+    assert worst < 0.95
 
 
 def test_same_seed_same_samples_and_another_seed_differs():
-    _, a, _ = run_episode(1, seed=5)
-    _, b, _ = run_episode(1, seed=5)
-    _, c, _ = run_episode(1, seed=6)
+    a = np.concatenate(run_episode(1, seed=5).samples)
+    b = np.concatenate(run_episode(1, seed=5).samples)
+    c = np.concatenate(run_episode(1, seed=6).samples)
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a[: len(c)], c[: len(a)])
 
 
-def test_contents_set_the_impacts(episodes):
-    counts = {c: len(episodes[c][2]) for c in CLASSES}
+def test_the_shake_accelerates_the_box_as_its_amplitude_and_frequency_imply(runs):
+    for run in runs.values():
+        peak = np.abs(np.array(run.accel)[run.phase_mask("shake")]).max()
+        kinematic = run.plan.shake_peak_accel  # amplitude x (2 pi f)^2
+        assert 0.7 * kinematic <= peak <= 1.3 * kinematic, (run.episode.index, peak, kinematic)
+        assert peak >= 1.5 * G  # the contents leave the floor on every cycle
+
+
+def test_no_phase_has_an_acceleration_spike_beyond_twice_the_commanded_one(runs):
+    for run in list(runs.values())[:4]:
+        measured, commanded = np.abs(np.array(run.accel)), np.abs(commanded_accel(run))
+        for name in PHASE_NAMES:
+            phase = run.phase_mask(name)
+            if not phase.any():
+                continue
+            allowed = 2 * commanded[run.phase_mask(name, margin=0.1)].max() + 0.5  # servo lag; 0.5 m/s^2 floor
+            assert measured[phase].max() <= allowed, (run.episode.index, name)
+
+
+def test_impacts_do_not_depend_on_the_control_rate():
+    counts: dict[tuple[float, str], list[int]] = {}
+    for fps in (30.0, 60.0):
+        for index in range(8):
+            run = run_episode(index, fps=fps)
+            counts.setdefault((fps, run.episode.content), []).append(strong(run.impacts))
+    for content in CLASSES:
+        a, b = np.mean(counts[(30.0, content)]), np.mean(counts[(60.0, content)])
+        assert abs(a - b) <= 0.25 * max(a, b) + 3, (content, counts[(30.0, content)], counts[(60.0, content)])
+
+
+def test_the_contents_settle_during_the_hold_and_the_carry_does_not_rattle(runs):
+    for run in runs.values():
+        hold_start = run.plan.start("hold")
+        late = [i for i in run.impacts if i.time - run.episode.start_time > hold_start + 0.25]
+        assert late == [], (run.episode.index, run.episode.content)
+        carry = np.array(run.accel)[run.phase_mask("carry")]
+        assert carry.min() > -0.5 * G  # nothing on the box floor is lifted off it
+
+
+def test_the_expert_is_content_blind_until_the_decision():
+    runs = [run_episode(5, content=c, record_steps=True) for c in CLASSES]
+    decision = math.ceil(runs[0].plan.decision * 30 - 1e-9)
+    for run in runs[1:]:
+        for (a, q, top), (a0, q0, top0) in zip(run.actions[:decision], runs[0].actions[:decision], strict=True):
+            np.testing.assert_array_equal(a, a0)
+            np.testing.assert_array_equal(q, q0)
+            np.testing.assert_array_equal(top, top0)
+        assert not np.array_equal(np.array([a for a, _, _ in run.actions[decision:]]),
+                                  np.array([a for a, _, _ in runs[0].actions[decision:]]))  # then the bin differs
+
+
+def test_the_carry_sounds_the_same_for_every_bin_for_its_first_second():
+    # the motors (whine and noise follow the joint speeds) must not tell the bin before the short window
+    # could: for one second after the carry starts, every content gives the same joint speed magnitudes
+    runs = [run_episode(2, content=c) for c in CLASSES]
+    t = runs[0].relative()
+    window = np.flatnonzero((t >= runs[0].plan.decision) & (t < runs[0].plan.decision + 1.05))
+    reference = np.array(runs[0].speeds)[window]
+    assert reference[:, 0].max() > 20  # the pan really moves
+    for run in runs[1:]:
+        np.testing.assert_allclose(np.array(run.speeds)[window], reference, atol=1e-6)
+
+
+def test_contents_set_the_impacts(runs):
+    by_content = {r.episode.content: r for r in runs.values()}
+    counts = {c: strong(by_content[c].impacts) for c in CLASSES}
     assert counts["empty"] == 0
-    assert counts["1_spacer"] > 20 and counts["7_spacers"] > 3 * counts["1_spacer"]
-    peak = {c: max((i.amplitude for i in episodes[c][2]), default=0.0) for c in CLASSES}
-    assert peak["7_nuts"] > 3 * peak["7_spacers"]
+    assert counts["1_spacer"] >= 8 and counts["7_spacers"] > 3 * counts["1_spacer"]
+    assert counts["7_nuts"] > 3 * counts["1_spacer"]
 
 
-def test_one_impact_does_not_tell_one_spacer_from_seven(episodes):
-    one = np.array([i.amplitude for i in episodes["1_spacer"][2]])
-    seven = np.array([i.amplitude for i in episodes["7_spacers"][2]])
-    # same objects: every single 1-spacer impact could have come from the 7-spacer box, and the strong
-    # ones are as strong; what differs is how many and how often (temporal context)
+def test_one_impact_does_not_tell_one_spacer_from_seven(runs):
+    one = np.concatenate([[i.amplitude for i in r.impacts] for r in runs.values() if r.episode.content == "1_spacer"])
+    seven = np.concatenate([[i.amplitude for i in r.impacts] for r in runs.values()
+                            if r.episode.content == "7_spacers"])
+    one, seven = one[one > 0.01], seven[seven > 0.01]
+    # same objects: the strong 1-spacer impacts are as strong as the 7-spacer ones; what differs is how
+    # many and how often, which takes temporal context
     assert np.mean((one >= seven.min()) & (one <= seven.max())) > 0.95
-    assert 0.5 < np.percentile(one, 90) / np.percentile(seven, 90) < 2.0
+    assert 0.5 < np.median(one) / np.median(seven) < 2.0
 
 
-def test_metal_rings_higher_than_plastic(episodes):
+def test_metal_rings_higher_than_plastic(runs):
     def high_mode_share(content: str) -> float:  # modes above 7 kHz vs the lowest mode, per impact
-        gains = np.array([i.gains for i in episodes[content][2]])
+        gains = np.array([i.gains for r in runs.values() if r.episode.content == content for i in r.impacts])
         return float(np.median(gains[:, MODES_HZ > 7_000].sum(axis=1) / gains[:, 0]))
 
     assert high_mode_share("7_nuts") > 5 * high_mode_share("7_spacers")
@@ -101,3 +241,9 @@ def test_a_box_at_rest_is_silent_of_impacts():
     assert CONTENTS["7_nuts"][1] == 7
     assert sum(len(rattle.step(0.0, k * 1e-3, 1e-3)) for k in range(2_000)) == 0
     assert sum(len(rattle.step(2.0, k * 1e-3, 1e-3)) for k in range(2_000)) == 0  # pushed up: stays down
+
+
+@pytest.mark.parametrize("bad", [[np.nan] * 6, [0.0] * 5, [np.inf, 0, 0, 0, 0, 0]])
+def test_targets_must_be_six_finite_angles(bad):
+    with pytest.raises(ValueError, match="finite"):
+        World(0).set_targets(np.array(bad))

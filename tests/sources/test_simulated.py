@@ -36,7 +36,7 @@ def test_levels_sit_inside_the_default_db_window(fs):
 
 
 def test_paced_source_delivers_real_time_and_contiguous_blocks():
-    src = acquire_source(SourceSpec("simulated", "seed=1", {"sample_rate": 20_000.0, "paced": True}))
+    src = acquire_source(SourceSpec("simulated", "seed=1", {"sample_rate": 20_000.0, "paced": True}), SimulatedSource)
     try:
         sub = src.subscribe(3)
         time.sleep(0.5)
@@ -53,7 +53,7 @@ def test_paced_source_delivers_real_time_and_contiguous_blocks():
 
 
 def test_unpaced_source_waits_for_a_slow_consumer_instead_of_dropping():
-    src = acquire_source(SourceSpec("simulated", "seed=2", {"sample_rate": 200_000.0, "paced": False}))
+    src = acquire_source(SourceSpec("simulated", "seed=2", {"sample_rate": 200_000.0, "paced": False}), SimulatedSource)
     try:
         sub = src.subscribe(0, max_seconds=0.1)  # room for 20 000 samples
         got = []
@@ -68,7 +68,7 @@ def test_unpaced_source_waits_for_a_slow_consumer_instead_of_dropping():
 
 
 def test_slow_consumer_of_a_paced_source_sees_a_counted_gap_not_a_growing_queue():
-    src = acquire_source(SourceSpec("simulated", "seed=3", {"sample_rate": 200_000.0, "paced": True}))
+    src = acquire_source(SourceSpec("simulated", "seed=3", {"sample_rate": 200_000.0, "paced": True}), SimulatedSource)
     try:
         sub = src.subscribe(1, max_seconds=0.05)  # 10 000 samples
         time.sleep(0.4)
@@ -81,18 +81,18 @@ def test_slow_consumer_of_a_paced_source_sees_a_counted_gap_not_a_growing_queue(
 
 def test_two_channels_share_one_connection():
     spec = SourceSpec("simulated", "seed=0", {"sample_rate": 20_000.0, "paced": True})
-    a, b = acquire_source(spec), acquire_source(spec)
+    a, b = acquire_source(spec, SimulatedSource), acquire_source(spec, SimulatedSource)
     try:
         assert a is b
         with pytest.raises(ValueError, match="already open with settings"):
-            acquire_source(SourceSpec("simulated", "seed=0", {"sample_rate": 40_000.0, "paced": True}))
+            acquire_source(SourceSpec("simulated", "seed=0", {"sample_rate": 40_000.0, "paced": True}), SimulatedSource)
     finally:
         release_source(a)
         release_source(b)
 
 
 def test_unknown_channel_lists_the_allowed_ones():
-    src = acquire_source(SourceSpec("simulated", "seed=0", {"sample_rate": 20_000.0, "paced": True}))
+    src = acquire_source(SourceSpec("simulated", "seed=0", {"sample_rate": 20_000.0, "paced": True}), SimulatedSource)
     try:
         with pytest.raises(SourceConfigError, match=r"allowed 0..7"):
             src.subscribe("AI9")

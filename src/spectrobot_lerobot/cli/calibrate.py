@@ -21,11 +21,12 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from ..camera import RATE_TOLERANCE, sample_scaling
+from ..camera import RATE_TOLERANCE
 from ..config import SpectrobotCameraConfig
 from ..dsp.image import PSD_FLOOR, area_weights
 from ..dsp.spectrogram import SpectrogramSettings, column_segments, psd_columns
 from ..errors import SourceConfigError
+from ..frames import sample_scaling
 from ..sources.base import acquire_source, release_source, source_class
 from . import plot
 from .common import CliError, add_camera_arguments, config_from_args, config_mapping, run_tool, yaml_flow

@@ -73,31 +73,52 @@ def summarise(labels: list[EpisodeLabel], confidence: float = 0.95) -> list[dict
     return out
 
 
-def eval_info_successes(info: dict[str, Any]) -> list[bool] | None:
-    """Per-episode successes in a lerobot-eval `eval_info.json` (0.6: per_task metrics; older: per_episode)."""
+def eval_info_successes(info: dict[str, Any]) -> dict[int, bool] | None:
+    """Success per episode number in a lerobot-eval `eval_info.json` (0.6: per_task metrics, in episode
+    order; older: per_episode with episode_ix)."""
     if isinstance(info.get("per_episode"), list):
-        return [bool(ep.get("success")) for ep in info["per_episode"]]
+        return {int(ep.get("episode_ix", i)): bool(ep.get("success")) for i, ep in enumerate(info["per_episode"])}
     if isinstance(info.get("per_task"), list):
-        return [bool(s) for task in info["per_task"] for s in task.get("metrics", {}).get("successes", [])]
+        flat = [bool(s) for task in info["per_task"] for s in task.get("metrics", {}).get("successes", [])]
+        return dict(enumerate(flat))
     return None
 
 
+def _numbers(episodes: list[int]) -> str:
+    return ", ".join(map(str, episodes[:12])) + (f" and {len(episodes) - 12} more" if len(episodes) > 12 else "")
+
+
 def cross_check(file: Path, labels: list[EpisodeLabel]) -> dict[str, Any] | None:
-    """Compare a label file with the eval_info.json beside it, if there is one."""
+    """Compare a label file with the eval_info.json beside it, episode by episode, if there is one."""
     path = file.parent / EVAL_INFO
     if not path.is_file():
         return None
     try:
         successes = eval_info_successes(json.loads(path.read_text()))
-    except (ValueError, AttributeError) as exc:
+    except (ValueError, AttributeError, TypeError) as exc:
         return {"eval_info": str(path), "agrees": False, "problem": f"unreadable: {exc}"}
     if successes is None:
         return {"eval_info": str(path), "agrees": False, "problem": "no per-episode successes in it"}
+    by_episode = {e.episode: e for e in labels}
+    missing = sorted(set(successes) - set(by_episode))
+    extra = sorted(set(by_episode) - set(successes))
+    disagree = sorted(i for i in set(successes) & set(by_episode) if successes[i] != by_episode[i].success)
     check = {"eval_info": str(path), "labels": str(file), "eval_episodes": len(successes),
-             "eval_successes": sum(successes), "label_episodes": len(labels),
-             "label_successes": sum(e.success for e in labels)}
-    check["agrees"] = (check["eval_episodes"], check["eval_successes"]) == (check["label_episodes"],
-                                                                          check["label_successes"])
+             "eval_successes": sum(successes.values()), "label_episodes": len(labels),
+             "label_successes": sum(e.success for e in labels), "missing_labels": missing, "extra_labels": extra,
+             "disagreeing_episodes": disagree}
+    check["agrees"] = not (missing or extra or disagree)
+    problems = []
+    if missing:
+        problems.append(f"no label for eval episode(s) {_numbers(missing)}")
+    if extra:
+        problems.append(f"labels for episode(s) {_numbers(extra)} that eval_info.json does not have")
+    if disagree:
+        problems.append(f"success differs in episode(s) {_numbers(disagree)}")
+    if problems:
+        check["problem"] = "; ".join(problems) + (f" ({check['label_successes']}/{check['label_episodes']} "
+                                                  f"successes in the labels, {check['eval_successes']}/"
+                                                  f"{check['eval_episodes']} in eval_info.json)")
     return check
 
 
@@ -115,10 +136,7 @@ def build_report(paths: list[str], confidence: float = 0.95) -> dict[str, Any]:
         if check is not None:
             checks.append(check)
             if not check["agrees"]:
-                warnings.append(f"{file}: labels disagree with {check['eval_info']}: "
-                                + check.get("problem", f"{check['label_successes']}/{check['label_episodes']} "
-                                            f"successes in the labels, {check['eval_successes']}/"
-                                            f"{check['eval_episodes']} in eval_info.json"))
+                warnings.append(f"{file}: labels disagree with {check['eval_info']}: {check['problem']}")
     if not labels:
         raise CliError(f"no episodes in {', '.join(map(str, files))}")
     return {"confidence": confidence, "interval": "Wilson score (scipy.stats.binomtest.proportion_ci)",

@@ -1,4 +1,4 @@
-"""The one definition of the tactile spectrogram: settings, geometry, PSD columns, offline rendering.
+"""The one definition of the tactile spectrogram: settings, geometry, PSD columns (rendering: render.py).
 
 PSD columns are exactly `scipy.signal.spectrogram(x, fs, window, nperseg=n_fft, noverlap=n_fft//2,
 detrend='constant', scaling='density')` (one-sided, unit^2/Hz). Column k covers samples
@@ -11,6 +11,7 @@ numpy's FFT transforms each row on its own, and the image step (image.py) uses e
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -19,6 +20,11 @@ from scipy.signal import get_window
 
 WINDOWS = ("tukey", "hann")
 N_FFT_RANGE = (16, 65536)
+MIN_SAMPLE_RATE, MAX_SAMPLE_RATE = 100.0, 10e6  # S/s
+MAX_SPAN_S = 600.0  # seconds behind one image
+MAX_IMAGE = 4096  # pixels a side
+MAX_HISTORY = 1 << 24  # samples behind one image (the camera buffers twice that: 256 MiB of float64)
+MAX_DB = 400.0
 
 
 def _is_power_of_two(n: int) -> bool:
@@ -85,7 +91,7 @@ class SpectrogramSettings:
         return get_window(spec, self.n_fft)  # periodic, as scipy.signal.spectrogram uses it
 
     @cached_property
-    def _density_scale(self) -> np.ndarray:
+    def density_scale(self) -> np.ndarray:
         """Per-bin factor turning |rfft|^2 into one-sided PSD (scipy's 'density' scaling)."""
         scale = np.full(self.band.stop - self.band.start, 1.0 / (self.sample_rate * np.sum(self.window_values ** 2)))
         bins = np.arange(self.band.start, self.band.stop)
@@ -99,47 +105,76 @@ class SpectrogramSettings:
         return 0 if n_samples < self.n_fft else (n_samples - self.n_fft) // self.hop + 1
 
 
+def _finite(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _whole(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
 def settings_problems(values: dict) -> list[str]:
-    """Every invalid spectrogram setting in `values`, each message naming field, value and what is allowed."""
+    """Every invalid spectrogram setting in `values`, each message naming field, value and what is allowed.
+    Every number must be finite and bounded (MAX_IMAGE pixels a side, MAX_HISTORY samples per image)."""
     problems: list[str] = []
     fs = values.get("sample_rate")
-    if not isinstance(fs, int | float) or not fs > 0:
-        problems.append(f"sample_rate={fs!r} is invalid: it must be a positive number of samples per second")
+    if not _finite(fs) or not MIN_SAMPLE_RATE <= fs <= MAX_SAMPLE_RATE:
+        problems.append(f"sample_rate={fs!r} is invalid: it must be a number of samples per second from "
+                        f"{MIN_SAMPLE_RATE:g} to {MAX_SAMPLE_RATE:g}")
         fs = None
     n_fft = values.get("n_fft")
     lo, hi = N_FFT_RANGE
-    if not isinstance(n_fft, int) or not _is_power_of_two(n_fft) or not lo <= n_fft <= hi:
+    if not _whole(n_fft) or not _is_power_of_two(n_fft) or not lo <= n_fft <= hi:
         problems.append(f"n_fft={n_fft!r} is invalid: it must be a power of two from {lo} to {hi} "
                         "(the paper uses 64 to 4096)")
+        n_fft = None
     f_min, f_max = values.get("f_min", 0.0), values.get("f_max")
-    if f_min is None or f_min < 0:
-        problems.append(f"f_min={f_min!r} is invalid: it must be >= 0 Hz")
-    if fs is not None:
+    if not _finite(f_min) or f_min < 0:
+        problems.append(f"f_min={f_min!r} is invalid: it must be a finite number >= 0 Hz")
+        f_min = None
+    if f_max is not None and not _finite(f_max):
+        problems.append(f"f_max={f_max!r} is invalid: it must be a finite number of Hz (or null: Nyquist)")
+    elif fs is not None:
         top = fs / 2.0 if f_max is None else f_max
         if f_max is not None and not 0 < f_max <= fs / 2.0:
             problems.append(f"f_max={f_max!r} is invalid: it must be in (0, {fs / 2.0:g}] Hz, the Nyquist "
                             f"frequency of sample_rate={fs:g}")
         elif f_min is not None and f_min >= top:
             problems.append(f"f_min={f_min!r} is invalid: it must be below f_max={top:g} Hz")
-        elif f_min is not None and isinstance(n_fft, int) and n_fft > 0:
+        elif f_min is not None and n_fft is not None:
             bins = np.fft.rfftfreq(n_fft, 1.0 / fs)
             if not np.any((bins >= f_min) & (bins <= top)):
                 problems.append(f"f_min={f_min!r}, f_max={top!r} contain no FFT bin at n_fft={n_fft} "
                                 f"(bin spacing {fs / n_fft:g} Hz): widen the band or raise n_fft")
     db_min, db_max = values.get("db_min"), values.get("db_max")
-    if not (isinstance(db_min, int | float) and isinstance(db_max, int | float)) or db_min >= db_max:
+    bad_db = [f"{name}={v!r}" for name, v in (("db_min", db_min), ("db_max", db_max))
+              if not _finite(v) or abs(v) > MAX_DB]
+    if bad_db:
+        problems.append(f"{', '.join(bad_db)} {'is' if len(bad_db) == 1 else 'are'} invalid: the dB window's "
+                        f"ends must be finite numbers within +-{MAX_DB:g} dB (re 1 unit^2/Hz)")
+    elif db_min >= db_max:
         problems.append(f"db_min={db_min!r}, db_max={db_max!r} are invalid: db_min must be below db_max "
                         "(dB re 1 unit^2/Hz)")
     window = values.get("window")
     if window not in WINDOWS:
         problems.append(f"window={window!r} is invalid: allowed {list(WINDOWS)}")
     alpha = values.get("tukey_alpha")
-    if not isinstance(alpha, int | float) or not 0.0 <= alpha <= 1.0:
-        problems.append(f"tukey_alpha={alpha!r} is invalid: it must be in [0, 1]")
+    if not _finite(alpha) or not 0.0 <= alpha <= 1.0:
+        problems.append(f"tukey_alpha={alpha!r} is invalid: it must be a number from 0 to 1")
+    size_ok = True
     for name in ("width", "height"):
         v = values.get(name)
-        if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
-            problems.append(f"{name}={v!r} is invalid: it must be a positive whole number of pixels")
+        if not _whole(v) or not 0 < v <= MAX_IMAGE:
+            problems.append(f"{name}={v!r} is invalid: it must be a whole number of pixels from 1 to {MAX_IMAGE}")
+            size_ok = False
+    if size_ok and n_fft is not None:
+        history = n_fft + (values["width"] - 1) * (n_fft // 2)
+        if history > MAX_HISTORY:
+            problems.append(f"n_fft={n_fft}, width={values['width']} are invalid together: one image would span "
+                            f"{history} samples, more than {MAX_HISTORY} (the camera buffers two images' worth)")
+        elif fs is not None and history / fs > MAX_SPAN_S:
+            problems.append(f"n_fft={n_fft}, width={values['width']} are invalid at sample_rate={fs:g}: one image "
+                            f"would span {history / fs:.0f} s, more than {MAX_SPAN_S:g} s")
     return problems
 
 
@@ -155,7 +190,7 @@ def psd_columns(segments: np.ndarray, settings: SpectrogramSettings) -> np.ndarr
     squares = spectrum.view(np.float64)  # (re, im) pairs; squaring them in place is the fast |X|^2
     squares *= squares
     psd = squares[:, 0::2] + squares[:, 1::2]
-    psd *= settings._density_scale
+    psd *= settings.density_scale
     return psd
 
 
@@ -165,35 +200,3 @@ def column_segments(samples: np.ndarray, settings: SpectrogramSettings, first: i
     hop, n = settings.hop, settings.n_fft
     windows = np.lib.stride_tricks.sliding_window_view(samples, n, axis=-1)[..., ::hop, :]
     return windows[..., first:first + count, :]
-
-
-def spectrogram_psd(samples: np.ndarray, sample_rate: float, **settings) -> tuple[np.ndarray, np.ndarray]:
-    """`(frequencies, psd)` of exactly the columns and bins the image of `samples` shows.
-
-    `psd` has shape (bins, columns), frequencies ascending, columns oldest first (at most `width`
-    columns; fewer while the array is shorter than one history).
-    """
-    s = SpectrogramSettings(sample_rate=sample_rate, **settings)
-    x = np.asarray(samples, dtype=np.float64)
-    if x.ndim != 1:
-        raise ValueError(f"samples must be 1-D, got shape {x.shape}")
-    total = s.complete_columns(len(x))
-    shown = min(total, s.width)
-    psd = psd_columns(column_segments(x, s, total - shown, shown), s) if shown else np.empty((0, 0))
-    return s.frequencies[s.band], psd.reshape(shown, -1).T
-
-
-def render_spectrogram(samples: np.ndarray, sample_rate: float, **settings) -> np.ndarray:
-    """The camera image (height, width, 3) uint8 for the newest full history of a 1-D sample array.
-
-    NaN samples stand for lost ones: every column touching one is black, as the camera draws a gap.
-    """
-    from .image import ColumnImager
-
-    s = SpectrogramSettings(sample_rate=sample_rate, **settings)
-    _, psd = spectrogram_psd(samples, sample_rate, **settings)
-    imager = ColumnImager(s)
-    pixels = np.zeros((s.height, s.width), dtype=np.uint8)
-    if psd.shape[1]:
-        pixels[:, s.width - psd.shape[1]:] = imager.columns(psd.T)
-    return imager.to_rgb(pixels)

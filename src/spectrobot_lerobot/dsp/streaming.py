@@ -37,7 +37,12 @@ class StreamingSpectrogram:
         self._next_col = 0  # grid column to compute next
         self.origin: int | None = None  # stream index of grid sample 0
         self.lost_samples = 0
-        self.columns_done = 0
+
+    @property
+    def columns(self) -> int:
+        """Columns of the hop grid completed since the first sample (those a gap blackened included):
+        once it reaches `width`, the image shows a full history."""
+        return self._next_col
 
     @property
     def next_index(self) -> int | None:
@@ -101,7 +106,6 @@ class StreamingSpectrogram:
             segs = column_segments(self._tail[:, offset:], s, 0, count).reshape(-1, s.n_fft)
             pixels = self._imager.columns(psd_columns(segs, s))  # (height, channels*count)
             self._write(pixels.reshape(s.height, self.channels, count).transpose(1, 0, 2))
-            self.columns_done += count
             self._next_col = last + 1
         else:
             count = 0

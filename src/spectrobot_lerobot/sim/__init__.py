@@ -6,17 +6,15 @@ discovery does through the `lerobot_camera_spectrobot` shim (it pulls in gymnasi
 machinery, 3 s, which the package's own tools don't need). See docs/simulation.md.
 """
 
-from ..sources.base import register_source_type
 from .robot import SpectrobotSimSO101, SpectrobotSimSO101Config
 from .teleop import SpectrobotSimExpert, SpectrobotSimExpertConfig
 from .world import CLASSES, World, get_world
-from .world_source import SimWorldSource
-
-register_source_type("sim_world", SimWorldSource)
+from .world_source import SimWorldSource, SimWorldSourceConfig  # registers source type sim_world
 
 __all__ = [
     "CLASSES",
     "SimWorldSource",
+    "SimWorldSourceConfig",
     "SpectrobotSimExpert",
     "SpectrobotSimExpertConfig",
     "SpectrobotSimSO101",

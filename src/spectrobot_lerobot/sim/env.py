@@ -2,9 +2,16 @@
 
 Observations match what `lerobot-record` writes for the simulated robot (`pixels: {top, tactile}`,
 `agent_pos` = the six joint positions) so a policy trained on a recorded dataset evaluates without
-renaming. The tactile image is the camera's own spectrogram of the world's sensor samples, stepped in
-simulated time. Before each box appears the world idles for one image history, as it does between
-recorded episodes, so the first frames are not blacker than in the dataset.
+renaming. The tactile image is made from the world's sensor samples, stepped in simulated time, by the
+camera's own `FrameMaker` with the camera settings of `tactile` (the blank ablation included). Before
+each box appears the world idles for one image history, as the recording camera's does before connect, so
+the first frame shows a full history as in the dataset.
+
+Episodes are numbered as lerobot-eval numbers them: its reset seeds are `seed, seed + 1, ...` (its
+`--seed`, 1000 by default), so the episode of reset seed s is `s - seed_base` (set `--env.seed_base` to
+the `--seed` you give lerobot-eval; a seed below `seed_base` is itself the episode number). The box's
+content and pose follow from that number. Labels carry the seed too, which `spectrobot-report` matches
+against eval_info.json.
 """
 
 from __future__ import annotations
@@ -19,13 +26,23 @@ from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
-from ..config import SpectrobotCameraConfig
-from ..dsp.streaming import StreamingSpectrogram
+from ..config import SpectrobotCameraConfig, camera_config
 from ..episodes import write_episode
+from ..frames import FrameMaker
 from .world import JOINTS, World
 
 GYM_ID = "gym_spectrobot_shake_sort/ShakeSort-v0"
+EVAL_SEED = 1000  # lerobot-eval's default --seed: its first episode's reset seed
 TASK = "Pick up the box, shake it, and put it in the bin for its content"
+
+
+def sim_camera(tactile: dict | None) -> SpectrobotCameraConfig:
+    """The simulated gripper's camera config from `--env.tactile`-style settings (source: sim_world)."""
+    camera = camera_config(tactile, default_source="sim_world")
+    if camera.source.type != "sim_world":
+        raise ValueError(f"Invalid spectrobot camera config: source.type={camera.source.type!r} is invalid here: "
+                         "the simulated gripper's sensor is source type 'sim_world'")
+    return camera
 
 
 class ShakeSortEnv(gym.Env):
@@ -33,13 +50,15 @@ class ShakeSortEnv(gym.Env):
 
     def __init__(self, fps: int = 30, world_seed: int = 0, tactile: dict | None = None, top_height: int = 96,
                  top_width: int = 128, labels_path: str | None = None, episode_length: int | None = None,
-                 render_mode: str = "rgb_array") -> None:
+                 render_mode: str = "rgb_array", seed_base: int = EVAL_SEED, box_spread: float = 1.0) -> None:
         self.fps = int(fps)
         self.episode_length = episode_length  # TimeLimit truncates; we only need it to log the episode
         self.metadata = {**self.metadata, "render_fps": self.fps}
         self.render_mode = render_mode
         self.world_seed = int(world_seed)
-        self.camera = SpectrobotCameraConfig(**{"source": "sim_world", **(tactile or {})})
+        self.seed_base = int(seed_base)
+        self.box_spread = float(box_spread)
+        self.camera = sim_camera(tactile)
         self.settings = self.camera.spectrogram_settings()
         self.top_shape = (int(top_height), int(top_width), 3)
         self.labels_path = labels_path
@@ -56,29 +75,31 @@ class ShakeSortEnv(gym.Env):
         self.action_space = gym.spaces.Box(-180.0, 180.0, (len(JOINTS),), np.float32)
         self.world: World | None = None
         self._episode_index = 0
+        self._seed: int | None = None
         self._steps = 0
         self._logged = True
 
     def _observation(self) -> dict[str, Any]:
         assert self.world is not None
         return {
-            "pixels": {"top": self.world.render_top(*self.top_shape[:2]), "tactile": self.engine.image()},
+            "pixels": {"top": self.world.render_top(*self.top_shape[:2]), "tactile": self.frames.image()},
             "agent_pos": self.world.joints().astype(np.float32),
         }
 
     def _advance(self, dt: float) -> None:
         assert self.world is not None
         first = self.world.synth.index
-        self.engine.push(self.world.step(dt), first)
+        self.frames.push(self.world.step(dt), first)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         if self.world is not None and self._steps:
             self._log()  # ended without a delivery (truncated)
-        if seed is not None:
-            self._episode_index = int(seed)
-        self.world = World(self.world_seed, self.camera.sample_rate)
-        self.engine = StreamingSpectrogram(self.settings)
+        if seed is not None:  # lerobot-eval's seeds count up from seed_base; smaller seeds are episode numbers
+            self._episode_index = int(seed) - self.seed_base if seed >= self.seed_base else int(seed)
+        self._seed = None if seed is None else int(seed)
+        self.world = World(self.world_seed, self.camera.sample_rate, self.box_spread, stream=self._episode_index + 1)
+        self.frames = FrameMaker(self.camera, "g", "spectrobot_shake_sort")
         self._advance(self.settings.seconds)  # idle at home: a full tactile history, as when recording
         self.episode = self.world.begin_episode(self._episode_index)
         self._episode_index += 1
@@ -101,7 +122,8 @@ class ShakeSortEnv(gym.Env):
     def _log(self) -> None:
         if self.labels_path and not self._logged:
             ep = self.episode
-            write_episode(self.labels_path, episode=ep.index, true=ep.content, chosen=ep.delivered, success=ep.success)
+            write_episode(self.labels_path, episode=ep.index, true=ep.content, chosen=ep.delivered, success=ep.success,
+                          seed=self._seed, steps=self._steps)
             self._logged = True
 
     def render(self) -> np.ndarray:
@@ -121,9 +143,11 @@ if GYM_ID not in gym.registry:
 class ShakeSortEnvConfig(EnvConfig):
     task: str | None = "ShakeSort-v0"
     fps: int = 30
-    episode_length: int = 360  # steps: 12 s, room for the demonstrated ~9 s
+    episode_length: int = 420  # steps: 14 s, room for the demonstrated 9-11 s to the release
     world_seed: int = 0
-    tactile: dict[str, Any] = field(default_factory=dict)  # camera settings, as in --robot.cameras
+    seed_base: int = EVAL_SEED  # lerobot-eval's --seed: episode number = reset seed - seed_base
+    box_spread: float = 1.0  # where boxes appear: 1 anywhere in their area, 0 always at its centre
+    tactile: dict[str, Any] = field(default_factory=dict)  # the tactile camera's settings, as in --robot.cameras
     top_height: int = 96
     top_width: int = 128
     labels_path: Path | None = None  # JSON Lines per episode (spectrobot_lerobot.episodes)
@@ -136,7 +160,7 @@ class ShakeSortEnvConfig(EnvConfig):
     })
 
     def __post_init__(self) -> None:
-        cam = SpectrobotCameraConfig(**{"source": "sim_world", **self.tactile})  # validates the settings
+        cam = sim_camera(self.tactile)  # validates the settings now
         self.features = {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(len(JOINTS),)),
             "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(len(JOINTS),)),
@@ -153,6 +177,8 @@ class ShakeSortEnvConfig(EnvConfig):
         return {
             "fps": self.fps,
             "world_seed": self.world_seed,
+            "seed_base": self.seed_base,
+            "box_spread": self.box_spread,
             "tactile": dict(self.tactile),
             "top_height": self.top_height,
             "top_width": self.top_width,

@@ -3,13 +3,17 @@
 Six `<joint>.pos` features as on the real SO-101, a rendered `top` camera, and whatever `cameras` are
 configured (the tactile one: `{tactile: {type: spectrobot, source: sim_world}}`).
 
-Episodes: the world puts a new box on the table at the first observation after connecting, and at the
-first observation that comes more than `episode_gap_s` after the last action. Inside a control loop that
-gap is one tick (33 ms at 30 fps, however slow the policy, which runs between observation and action);
-between episodes lerobot-record and lerobot-rollout stop to save the episode (video encoding: seconds),
-so each recorded episode holds exactly one box. `auto_next_s` (off by default) also starts a new box once
-the previous one has been released that long, for free-running use. Each box's content and fate are
-appended to `labels_path`.
+Episodes. The robot cannot see LeRobot's episodes, so it infers them from the control loop: a new box is
+put on the table at the first observation after `connect()`, and at the first observation that comes more
+than `episode_gap_s` after the last action (inside a control loop that gap is one tick, however slow the
+policy, which runs between observation and action; between episodes lerobot-record and lerobot-rollout
+stop to save the episode). A box counts as an episode only if the control loop ran on it: at least
+`MIN_EPISODE_STEPS` observations each followed by an action. So the observation lerobot-rollout takes at
+start-up and its return to the start pose at shutdown (one observation, then a burst of actions) make no
+episode, and the numbers of the counted boxes are the dataset's episode numbers 0, 1, 2, ... (a box that
+does not count is replaced by the next one under the same number: same pose, same content). `auto_next_s`
+(off by default) also starts a new box once the previous one has been released that long, for
+free-running use. Each counted box's content and fate are appended to `labels_path`.
 """
 
 from __future__ import annotations
@@ -29,9 +33,10 @@ from lerobot.robots.robot import Robot
 
 from ..episodes import write_episode
 from ..errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
-from .world import JOINTS, drop_world, get_world
+from .world import JOINTS, World, drop_world, get_world
 
 log = logging.getLogger(__name__)
+MIN_EPISODE_STEPS = 2  # observation -> action steps that make a box an episode
 
 
 @RobotConfig.register_subclass("spectrobot_sim_so101")
@@ -41,6 +46,7 @@ class SpectrobotSimSO101Config(RobotConfig):
     world: str = "default"  # tactile cameras with source: sim_world and connection: <world> hear this world
     seed: int = 0
     sample_rate: float = 20_000.0  # the gripper sensor's rate; the tactile camera must use the same
+    box_spread: float = 1.0  # where boxes appear: 1 anywhere in their area, 0 always at its centre
     top_height: int = 96
     top_width: int = 128
     episode_gap_s: float = 0.75  # action -> next observation pause that starts a new box (saving: ~2 s)
@@ -51,6 +57,8 @@ class SpectrobotSimSO101Config(RobotConfig):
         super().__post_init__()
         if self.top_height <= 0 or self.top_width <= 0:
             raise ValueError(f"top_height={self.top_height}, top_width={self.top_width}: must be positive")
+        if not 0.0 <= self.box_spread <= 1.0:
+            raise ValueError(f"box_spread={self.box_spread!r} is invalid: allowed 0 (always the centre) .. 1")
         if self.episode_gap_s <= 0:
             raise ValueError(f"episode_gap_s={self.episode_gap_s!r} is invalid: it must be > 0 s")
 
@@ -62,11 +70,20 @@ class SpectrobotSimSO101(Robot):
     def __init__(self, config: SpectrobotSimSO101Config) -> None:
         super().__init__(config)
         self.config = config
-        self.world = get_world(config.world, config.seed, config.sample_rate)
+        self.world: World | None = None  # the named world, held from connect() to disconnect()
         self.cameras = make_cameras_from_configs(config.cameras)
         self._connected = False
+        self._reset_episodes()
+
+    def __str__(self) -> str:
+        return f"{self.name} (world {self.config.world!r})"
+
+    def _reset_episodes(self) -> None:
         self._last_action: float | None = None
         self._done_since: float | None = None
+        self._observed = False  # an observation is waiting for its action
+        self._steps = 0  # observation -> action steps on the current box
+        self._episodes = 0  # boxes counted as episodes so far: the next one's number
 
     @cached_property
     def observation_features(self) -> dict[str, Any]:
@@ -95,64 +112,86 @@ class SpectrobotSimSO101(Robot):
     def connect(self, calibrate: bool = True) -> None:
         if self._connected:
             raise DeviceAlreadyConnectedError(f"{self} is already connected")
+        # the world first: the tactile cameras' sim_world source finds it by name
+        self.world = get_world(self.config.world, self.config.seed, self.config.sample_rate, self.config.box_spread)
         self.world.reset_arm()
-        for cam in self.cameras.values():
-            cam.connect()
+        connected = []
+        try:
+            for cam in self.cameras.values():
+                cam.connect()
+                connected.append(cam)
+        except BaseException:
+            for cam in connected:
+                cam.disconnect()
+            self.world = None
+            drop_world(self.config.world)
+            raise
         self._connected = True
-        self._last_action = None
+        self._reset_episodes()
 
-    def _new_box_if_due(self) -> None:
+    def _require_world(self) -> World:
+        if not self._connected or self.world is None:
+            raise DeviceNotConnectedError(f"{self} is not connected")
+        return self.world
+
+    def _new_box_if_due(self, world: World) -> None:
         """Start a new box after a pause (or a finished one, with auto_next_s), and drive the world to now."""
         now = time.monotonic()
-        ep = self.world.episode
+        ep = world.episode
         pause = None if self._last_action is None else now - self._last_action
         if pause is not None and pause > 0.1:
-            log.info("%s: %.2f s between the last action and this observation", self, pause)
+            log.debug("%s: %.2f s between the last action and this observation", self, pause)
         paused = pause is None or pause >= self.config.episode_gap_s
         if ep is not None and ep.released and self._done_since is None:
             self._done_since = now
         auto = self.config.auto_next_s
         finished = auto is not None and self._done_since is not None and now - self._done_since >= auto
         if ep is None or paused or finished:
-            self._finish_episode()
-            self.world.begin_episode()
+            self._finish_episode(world)
+            world.begin_episode(self._episodes)
             self._done_since = None
-        self.world.sync()
+            self._steps = 0
+        world.sync()
 
-    def _finish_episode(self) -> None:
-        ep = self.world.episode
-        ran = ep is not None and self.world.time - ep.start_time >= 1.0  # not a start that was abandoned
-        if ep is not None and ran and self.config.labels_path is not None:
-            write_episode(self.config.labels_path, episode=ep.index, true=ep.content, chosen=ep.delivered,
-                          success=ep.success)
+    def _finish_episode(self, world: World) -> None:
+        """Label the current box if the control loop ran on it; its number is then used up."""
+        ep = world.episode
+        if ep is None or self._steps < MIN_EPISODE_STEPS:
+            return
+        if self.config.labels_path is not None:
+            write_episode(self.config.labels_path, episode=self._episodes, true=ep.content, chosen=ep.delivered,
+                          success=ep.success, steps=self._steps)
+        self._episodes += 1
 
     def get_observation(self) -> dict[str, Any]:
-        if not self._connected:
-            raise DeviceNotConnectedError(f"{self} is not connected")
-        self._new_box_if_due()
-        q = self.world.joints()
+        world = self._require_world()
+        self._new_box_if_due(world)
+        q = world.joints()
         obs: dict[str, Any] = {f"{j}.pos": float(v) for j, v in zip(JOINTS, q, strict=True)}
-        obs["top"] = self.world.render_top(self.config.top_height, self.config.top_width)
+        obs["top"] = world.render_top(self.config.top_height, self.config.top_width)
         for key, cam in self.cameras.items():
             obs[key] = cam.read_latest()
+        self._observed = True
         return obs
 
     def send_action(self, action: dict[str, Any]) -> dict[str, Any]:
-        if not self._connected:
-            raise DeviceNotConnectedError(f"{self} is not connected")
+        world = self._require_world()
         target = np.array([float(action[f"{j}.pos"]) for j in JOINTS])
-        self.world.set_targets(target)
-        self.world.sync()
+        world.set_targets(target)
+        world.sync()
         self._last_action = time.monotonic()
+        if self._observed:
+            self._steps += 1
+            self._observed = False
         return {f"{j}.pos": float(v) for j, v in zip(JOINTS, target, strict=True)}
 
     def disconnect(self) -> None:
-        if not self._connected:
-            raise DeviceNotConnectedError(f"{self} is not connected")
-        self._finish_episode()
-        self.world.episode = None
+        world = self._require_world()
+        self._finish_episode(world)
+        world.episode = None
         for cam in self.cameras.values():
             if cam.is_connected:
                 cam.disconnect()
         self._connected = False
+        self.world = None
         drop_world(self.config.world)

@@ -107,9 +107,10 @@ class SensorSynth:
     WHINE_G_PER_DEG_S = 1.5e-6
     MOTOR_NOISE_DENSITY_PER_DEG_S = 1e-15  # g^2/Hz per (deg/s)^2
 
-    def __init__(self, sample_rate: float, seed: int, n_joints: int) -> None:
+    def __init__(self, sample_rate: float, seed: int, n_joints: int, stream: int = 0) -> None:
         self.fs = float(sample_rate)
         self.seed = int(seed)
+        self.stream = int(stream)  # noise realisation: worlds of one seed on other streams hear other noise
         self.index = 0  # next sample index
         self._phase = np.zeros(n_joints)
         self._active: list[Impact] = []
@@ -119,7 +120,7 @@ class SensorSynth:
     def render(self, n: int, t0: float, joint_speed: np.ndarray, impacts: list[Impact]) -> np.ndarray:
         """The next n samples (starting at world time t0); joint_speed (deg/s) held over the block."""
         fs = self.fs
-        x = noise_floor(self.seed, 0, self.index, n, fs)
+        x = noise_floor(self.seed, self.stream, self.index, n, fs)
         t = t0 + np.arange(n) / fs
         speed = np.abs(joint_speed)
         # gear whine: one tone per joint at a pitch proportional to its speed, phase-continuous
@@ -132,7 +133,7 @@ class SensorSynth:
             self._phase[j] = phase[-1] % (2 * np.pi)
         density = self.MOTOR_NOISE_DENSITY_PER_DEG_S * float(np.sum(speed ** 2))
         if density > 0:
-            x += noise_floor(self.seed + 1, 0, self.index, n, fs, density=density)
+            x += noise_floor(self.seed + 1, self.stream, self.index, n, fs, density=density)
         # impacts ring the gripper's modes; rings started in earlier blocks carry on
         self._active = [i for i in self._active + impacts if i.time + RING_S > t0]
         for imp in self._active:

@@ -4,6 +4,12 @@ The world advances in fixed physics steps (1 ms). Two drivers exist: `step(dt)` 
 wall clock) and `sync()` for the real-time robot, which catches the world up to the wall clock; both hand
 the tactile samples they produced to the world's listeners (the `sim_world` source), so the robot's
 tactile camera is an ordinary spectrobot camera.
+
+Joint targets arrive at the control rate but reach the servos at the physics rate: each new target is
+approached linearly over one control period (the time since the previous target), a first-order hold.
+The servo therefore follows a continuous reference, and the box's acceleration is what the commanded
+motion implies; a staircase of targets would make every control tick a jerk that launches the contents,
+so the sound would depend on the control rate instead of on the motion.
 """
 
 from __future__ import annotations
@@ -22,13 +28,14 @@ from .vibration import CONTENTS, Rattle, SensorSynth
 JOINTS = ("shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll", "gripper")
 CLASSES = tuple(CONTENTS)  # ("empty", "1_spacer", "7_spacers", "7_nuts")
 L1, L2, L3, SHOULDER_Z = 0.116, 0.135, 0.10, 0.10  # link lengths and shoulder height, m
-BIN_PAN_DEG = {"empty": 70.0, "1_spacer": 38.0, "7_spacers": -38.0, "7_nuts": -70.0}
+BIN_PAN_DEG = {"empty": 80.0, "1_spacer": 50.0, "7_spacers": -50.0, "7_nuts": -80.0}
 BIN_R, BIN_RADIUS = 0.21, 0.055
 BOX_HALF = 0.025
 PHYSICS_DT = 1e-3
-SERVO_HZ = 10.0  # position servo bandwidth
+SERVO_HZ = 12.0  # position servo bandwidth
 SERVO_ZETA = 0.9
-MAX_SPEED = 240.0  # deg/s
+MAX_SPEED = 600.0  # deg/s: the shake (1 m/s at the tip) needs ~500 deg/s at the wrist
+MAX_HOLD_S = 0.1  # a target is approached over at most this long (the first one after a pause, say)
 GRASP_DISTANCE = 0.035
 GRASP_CLOSED = 25.0  # gripper below this holds the box
 RELEASE_OPEN = 45.0
@@ -42,8 +49,16 @@ def tip_position(q: np.ndarray) -> np.ndarray:
     return np.array([r * math.cos(pan), r * math.sin(pan), z])
 
 
+def reach_fraction(x: float, y: float, z: float, pitch_deg: float = 180.0) -> float:
+    """Shoulder-to-wrist distance over L1 + L2 for a tip pose: 1 is the stretched, singular arm."""
+    p = math.radians(pitch_deg)
+    r = math.hypot(x, y)
+    return math.hypot(r - L3 * math.sin(p), z - SHOULDER_Z - L3 * math.cos(p)) / (L1 + L2)
+
+
 def reach(x: float, y: float, z: float, pitch_deg: float = 180.0) -> np.ndarray:
-    """Joint angles (first four) putting the tip at (x, y, z), gripper pitched `pitch_deg` from vertical."""
+    """Joint angles (first four) putting the tip at (x, y, z), gripper pitched `pitch_deg` from vertical
+    (180: pointing down). Poses out of reach are clamped to the stretched arm."""
     pan = math.atan2(y, x)
     r = math.hypot(x, y)
     p = math.radians(pitch_deg)
@@ -56,8 +71,11 @@ def reach(x: float, y: float, z: float, pitch_deg: float = 180.0) -> np.ndarray:
     return np.degrees([pan, a1, a2, a3])
 
 
-HOME_TIP = (0.17, 0.0, SHOULDER_Z + 0.08)  # m: the rest pose, gripper open
-HOME = np.array([*reach(*HOME_TIP), 0.0, 80.0])  # degrees; gripper 0 (closed) .. 100 (open)
+HOME_TIP = (0.15, 0.0, SHOULDER_Z + 0.05)  # m: the rest pose, gripper open, well inside the reach
+HOME_PITCH = 180.0
+HOME = np.array([*reach(*HOME_TIP, HOME_PITCH), 0.0, 80.0])  # degrees; gripper 0 (closed) .. 100 (open)
+BOX_R = (0.16, 0.20)  # m from the base: where a box may appear
+BOX_PAN_DEG = 12.0
 
 
 def bin_center(content: str) -> np.ndarray:
@@ -88,21 +106,31 @@ class Episode:
 class World:
     """Thread-safe: the robot, the expert, the tactile source and the env may use it from any thread."""
 
-    def __init__(self, seed: int = 0, sample_rate: float = 20_000.0) -> None:
+    def __init__(self, seed: int = 0, sample_rate: float = 20_000.0, box_spread: float = 1.0, stream: int = 0) -> None:
+        """`stream` picks the sensor's noise realisation: the env makes a world per episode and gives each
+        its own, so no two episodes share a noise waveform (a real-time world just keeps running)."""
+        if not 0.0 <= box_spread <= 1.0:
+            raise ValueError(f"box_spread={box_spread!r} is invalid: allowed 0 (the box always at the centre of "
+                             "its area) .. 1 (anywhere in it)")
         self.seed = int(seed)
         self.sample_rate = float(sample_rate)
+        self.box_spread = float(box_spread)
         self.lock = threading.RLock()
         self.q = HOME.copy()
         self.qd = np.zeros(len(JOINTS))
-        self.target = HOME.copy()
+        self.target = HOME.copy()  # the latest commanded joint targets
+        self._hold_from = HOME.copy()  # the servo reference moves from here to `target`
+        self._hold_t0 = 0.0  # over [_hold_t0, _hold_t0 + _hold_s]
+        self._hold_s = 0.0
+        self._last_command: float | None = None
         self.time = 0.0
         self.episode: Episode | None = None
         self.episodes_begun = 0
-        self.synth = SensorSynth(self.sample_rate, self.seed, len(JOINTS))
+        self.synth = SensorSynth(self.sample_rate, self.seed, len(JOINTS), stream)
         self._listeners: list[Callable[[np.ndarray, int, float], None]] = []
         self._wall0: float | None = None
         self._tip_v = 0.0  # vertical tip speed, for the box's acceleration
-        self._pending_impacts: list = []
+        self.box_accel = 0.0  # the box's (the tip's) vertical acceleration in the last physics step, m/s^2
 
     # ---- episodes -------------------------------------------------------------------------------
     def content_of(self, index: int) -> str:
@@ -111,12 +139,13 @@ class World:
         return CLASSES[int(block[index % 4])]
 
     def begin_episode(self, index: int | None = None) -> Episode:
-        """A new box at a randomised pose on the table; the arm stays where it is (the expert homes it)."""
+        """A new box at a randomised pose on the table (`box_spread` of the area); the arm stays where it is."""
         with self.lock:
             index = self.episodes_begun if index is None else int(index)
             rng = np.random.default_rng([self.seed, index, 23])
-            pan = math.radians(rng.uniform(-12, 12))
-            r = rng.uniform(0.20, 0.245)
+            spread, r_mid, r_half = self.box_spread, sum(BOX_R) / 2, (BOX_R[1] - BOX_R[0]) / 2
+            pan = math.radians(spread * rng.uniform(-BOX_PAN_DEG, BOX_PAN_DEG))
+            r = r_mid + spread * r_half * rng.uniform(-1.0, 1.0)
             box = np.array([r * math.cos(pan), r * math.sin(pan), BOX_HALF])
             content = self.content_of(index)
             self.episode = Episode(index, content, box, self.time, box.copy(), rattle=Rattle(content, rng))
@@ -126,12 +155,34 @@ class World:
     def reset_arm(self) -> None:
         with self.lock:
             self.q, self.qd, self.target = HOME.copy(), np.zeros(len(JOINTS)), HOME.copy()
+            self._hold_from, self._hold_s, self._last_command = HOME.copy(), 0.0, None
+            self._tip_v = 0.0
 
     # ---- commands and state -----------------------------------------------------------------
     def set_targets(self, target: np.ndarray) -> None:
+        """New joint targets (deg). The servo reference moves to them linearly over one control period,
+        taken as the world time since the previous command (at most MAX_HOLD_S)."""
+        target = np.asarray(target, dtype=np.float64)
+        if target.shape != (len(JOINTS),) or not np.all(np.isfinite(target)):
+            raise ValueError(f"joint targets must be {len(JOINTS)} finite numbers (deg), got {target!r}")
         with self.lock:
-            self.target = np.clip(np.asarray(target, dtype=np.float64), -180.0, 180.0)
+            period = 0.0 if self._last_command is None else self.time - self._last_command
+            self._hold_from = self._reference()
+            self._hold_t0, self._hold_s = self.time, min(max(period, 0.0), MAX_HOLD_S)
+            self._last_command = self.time
+            self.target = np.clip(target, -180.0, 180.0)
             self.target[5] = np.clip(self.target[5], 0.0, 100.0)
+
+    def reference(self) -> np.ndarray:
+        """What the servos aim at now: on the way from the previous target to the latest one."""
+        with self.lock:
+            return self._reference()
+
+    def _reference(self) -> np.ndarray:
+        if self._hold_s <= 0.0:
+            return self.target.copy()
+        u = min(max((self.time - self._hold_t0) / self._hold_s, 0.0), 1.0)
+        return self._hold_from + (self.target - self._hold_from) * u
 
     def joints(self) -> np.ndarray:
         with self.lock:
@@ -164,6 +215,14 @@ class World:
             if behind >= PHYSICS_DT:
                 self.step(behind)
 
+    def idle(self, seconds: float) -> np.ndarray:
+        """Run `seconds` of world time at once (the arm as commanded, no new box) and re-anchor the wall
+        clock, so a real-time driver continues from here: a sensor history that existed before connect."""
+        with self.lock:
+            samples = self.step(seconds) if seconds > 0 else np.empty(0)
+            self._wall0 = None
+            return samples
+
     def step(self, dt: float) -> np.ndarray:
         """Advance dt seconds; returns (and hands to listeners) the tactile samples of that span."""
         with self.lock:
@@ -182,7 +241,7 @@ class World:
 
     def _physics(self, dt: float) -> list:
         w = 2 * math.pi * SERVO_HZ
-        acc = w * w * (self.target - self.q) - 2 * SERVO_ZETA * w * self.qd
+        acc = w * w * (self._reference() - self.q) - 2 * SERVO_ZETA * w * self.qd
         self.qd = np.clip(self.qd + acc * dt, -MAX_SPEED, MAX_SPEED)
         z_before = tip_position(self.q)[2]
         self.q = self.q + self.qd * dt
@@ -190,6 +249,7 @@ class World:
         v = (tip[2] - z_before) / dt
         box_accel = (v - self._tip_v) / dt
         self._tip_v = v
+        self.box_accel = box_accel
         self.time += dt
         ep = self.episode
         if ep is None:
@@ -249,12 +309,13 @@ _worlds: dict[str, World] = {}
 _worlds_lock = threading.Lock()
 
 
-def get_world(name: str = "default", seed: int = 0, sample_rate: float = 20_000.0) -> World:
+def get_world(name: str = "default", seed: int = 0, sample_rate: float = 20_000.0,
+              box_spread: float = 1.0, stream: int = 0) -> World:
     """The named world, created on first use; later users must agree on its sensor rate."""
     with _worlds_lock:
         world = _worlds.get(name)
         if world is None:
-            world = _worlds[name] = World(seed, sample_rate)
+            world = _worlds[name] = World(seed, sample_rate, box_spread, stream)
         elif world.sample_rate != float(sample_rate):
             raise ValueError(f"sim world {name!r} runs its sensor at {world.sample_rate:g} S/s; "
                              f"sample_rate={sample_rate:g} was asked for. Use the same sample_rate for the "

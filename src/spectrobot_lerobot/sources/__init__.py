@@ -1,29 +1,38 @@
-"""Acquisition backends. Each backend module imports its SDK lazily, so only the one in use is needed."""
+"""Acquisition backends. Each backend module declares its config (importable without its SDK) and its
+Source, whose SDK is imported only when a camera connects. Importing this package registers the
+built-in source types."""
 
+from . import opendaq, simulated, teensy  # noqa: F401  (registers the source configs)
 from .base import (
-    SOURCE_TYPES,
+    DEFAULT_SAMPLE_RATE,
     ChannelInfo,
     SampleBlock,
     Source,
+    SourceConfig,
     SourceSpec,
     Subscription,
     acquire_source,
     open_sources,
-    register_source_type,
     release_source,
-    source_class,
+    source_types,
 )
+from .opendaq import OpenDAQSourceConfig
+from .simulated import SimulatedSourceConfig
+from .teensy import TeensySourceConfig
 
 __all__ = [
-    "SOURCE_TYPES",
+    "DEFAULT_SAMPLE_RATE",
     "ChannelInfo",
+    "OpenDAQSourceConfig",
     "SampleBlock",
+    "SimulatedSourceConfig",
     "Source",
+    "SourceConfig",
     "SourceSpec",
     "Subscription",
+    "TeensySourceConfig",
     "acquire_source",
     "open_sources",
-    "register_source_type",
     "release_source",
-    "source_class",
+    "source_types",
 ]

@@ -6,11 +6,14 @@ cameras on two channels of one device hold one source, reference counted by the 
 
 Backends subclass `Source` and implement five hooks (`_connect`, `_disconnect`, `_add_channel`,
 `_remove_channel`, `_poll`); everything about threads, fan-out, bounded buffering and error delivery
-lives here once.
+lives here once. Each backend also declares a `SourceConfig` subclass (its fields, defaults and checks),
+registered as a draccus choice under the backend's name and importable without the backend's SDK: it is
+what a camera config's `source: {type: ..., ...}` decodes into.
 """
 
 from __future__ import annotations
 
+import abc
 import importlib
 import logging
 import threading
@@ -20,11 +23,103 @@ from collections.abc import Callable, Hashable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
+import draccus
 import numpy as np
 
-from ..errors import SourceLostError
+from ..checks import number_problem
+from ..errors import SourceConfigError, SourceLostError
 
 log = logging.getLogger(__name__)
+
+DEFAULT_SAMPLE_RATE = 20_000.0  # S/s: the paper's reference condition
+RATE_TOLERANCE = 1e-3  # 0.1 %: beyond it a spectrogram's frequency axis would be visibly wrong
+MAX_SAMPLE_RATE = 10e6
+
+
+def rates_differ(actual: float, wanted: float) -> bool:
+    return abs(actual - wanted) > RATE_TOLERANCE * wanted
+
+
+def check_rate(sub: Subscription, wanted: float, who: str) -> None:
+    """The one check of what a device really delivers against the configured `sample_rate`."""
+    if rates_differ(sub.sample_rate, wanted):
+        raise SourceConfigError(
+            f"{who}: the device delivers {sub.sample_rate:g} S/s on {sub.channel.name!r} but sample_rate={wanted:g} "
+            f"was configured (tolerance {RATE_TOLERANCE:.1%}); set source.sample_rate: {sub.sample_rate:g}")
+
+
+def contiguous_runs(blocks: list[tuple[int, Hashable, np.ndarray]]) -> list[tuple[int, Hashable, np.ndarray]]:
+    """(first_index, key, samples) runs joined where they continue each other (same key, no index gap):
+    one array per run, since every downstream call has a fixed cost."""
+    runs: list[tuple[int, Hashable, list[np.ndarray]]] = []
+    end = None
+    for first, key, data in blocks:
+        if runs and first == end and key == runs[-1][1]:
+            runs[-1][2].append(data)
+        else:
+            runs.append((first, key, [data]))
+        end = first + len(data)
+    return [(first, key, parts[0] if len(parts) == 1 else np.concatenate(parts)) for first, key, parts in runs]
+
+
+# ---- the typed source configs ---------------------------------------------------------------------
+@dataclass(kw_only=True)
+class SourceConfig(draccus.ChoiceRegistry, abc.ABC):
+    """Where a camera's samples come from: one registered subclass per backend (`type` names it)."""
+
+    channel: int | str = 0  # which channel: an index, or the device's name for it
+    sample_rate: float = DEFAULT_SAMPLE_RATE  # S/s; checked against what the device really delivers
+
+    #: "module:Class" of the backend's Source, imported only when a camera connects
+    backend: ClassVar[str]
+    #: the sensor presets' acquisition chain (sensors.py) this source stands for
+    chain: ClassVar[str] = "daq"
+    #: the highest rate the backend can deliver, for the config check
+    max_rate: ClassVar[float] = MAX_SAMPLE_RATE
+
+    @property
+    def type(self) -> str:
+        return self.get_choice_name(self.__class__)
+
+    @classmethod
+    def default_choice_name(cls) -> str | None:
+        return "simulated"  # `source: {channel: 3}` without a type is the simulated sensor
+
+    def __post_init__(self) -> None:
+        problems = self.problems()
+        if problems:
+            raise ValueError("Invalid spectrobot camera config: " + "; ".join(problems))
+
+    def problems(self) -> list[str]:
+        """Every invalid field, each message naming `source.<field>`, the value and what is allowed."""
+        problems = []
+        channel = self.channel
+        if isinstance(channel, bool) or not isinstance(channel, int | str) or channel == "" or (
+                isinstance(channel, int) and channel < 0):
+            problems.append(f"source.channel={channel!r} is invalid for source type {self.type!r}: give an "
+                            "index >= 0 or the device's channel name")
+        if (msg := number_problem("source.sample_rate", self.sample_rate, 0, self.max_rate, low_open=True,
+                                  unit="S/s")) is not None:
+            problems.append(msg + f" (source type {self.type!r})")
+        return problems
+
+    @abstractmethod
+    def spec(self) -> SourceSpec:
+        """The device connection this config opens (configs with the same spec key share one)."""
+
+    def channel_options(self) -> dict[str, Any]:
+        """Per-channel settings handed to the backend's `_add_channel`."""
+        return {}
+
+    @classmethod
+    def source_class(cls) -> type[Source]:
+        module, _, name = cls.backend.partition(":")
+        return getattr(importlib.import_module(module), name)
+
+
+def source_types() -> dict[str, type[SourceConfig]]:
+    """Every registered source type (the backends' configs), by name."""
+    return dict(SourceConfig.get_known_choices())  # type: ignore[attr-defined]
 
 
 @dataclass(frozen=True)
@@ -100,11 +195,6 @@ class Subscription:
     def unit(self) -> str:
         return self.channel.unit
 
-    @property
-    def error(self) -> BaseException | None:
-        """The source's current fault, or None while data flows."""
-        return self._error
-
     def put(self, block: SampleBlock) -> None:
         with self._cond:
             self._error = None
@@ -150,6 +240,8 @@ class Source(ABC):
     def __init__(self, spec: SourceSpec) -> None:
         self.spec = spec
         self._subs: dict[Hashable, list[Subscription]] = {}
+        self._history: dict[Hashable, int] = {}  # samples of recent history kept per channel key
+        self._rings: dict[Hashable, deque[SampleBlock]] = {}
         self._lock = threading.RLock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -186,8 +278,31 @@ class Source(ABC):
                             float(sample_rate))
         with self._lock:
             subs = list(self._subs.get(key, ()))
+            if self._history.get(key):
+                self._remember(key, block)
         for sub in subs:
             sub.put(block)
+
+    def _remember(self, key: Hashable, block: SampleBlock) -> None:
+        """Keep the newest `_history[key]` samples (whole blocks) for subscribers that join later."""
+        ring = self._rings.setdefault(key, deque())
+        if ring and block.first_index < ring[-1].end_index:
+            ring.clear()  # the device restarted its count: the old history belongs to another stream
+        ring.append(block)
+        keep = self._history[key]
+        while len(ring) > 1 and ring[-1].end_index - ring[1].first_index >= keep:
+            ring.popleft()
+
+    def _past(self, key: Hashable, samples: int) -> list[SampleBlock]:
+        """Blocks holding up to the newest `samples` samples already published on `key`, oldest first
+        (called with `_lock` held). A source that can produce its past (a simulation) overrides it."""
+        ring = self._rings.get(key, ())
+        return [b for b in ring if b.end_index > ring[-1].end_index - samples] if ring else []
+
+    def _fill_history(self, sub: Subscription, samples: int) -> None:
+        """Called after `subscribe` (without `_lock`): a source that can make the missing part of a new
+        subscriber's history now (a simulated world idling before its first box) does it here."""
+        return None
 
     def _fail_all(self, error: BaseException | None) -> None:
         with self._lock:
@@ -226,13 +341,22 @@ class Source(ABC):
         self._disconnect()
 
     def subscribe(self, channel: str | int, options: Mapping[str, Any] | None = None,
-                  max_seconds: float = 10.0) -> Subscription:
-        """A queue of `channel`'s samples holding at most `max_seconds` of them."""
+                  max_seconds: float = 10.0, history: int = 0) -> Subscription:
+        """A queue of `channel`'s samples holding at most `max_seconds` of them. With `history` > 0 it
+        starts with up to that many samples from before the call, where the source has them (what it
+        published recently, or what a simulation can make), so a new image need not wait to fill."""
+        history = max(0, int(history))
         with self._lock:
             info = self._add_channel(channel, dict(options or {}))
-            sub = Subscription(self, info, max_samples=int(max_seconds * info.sample_rate))
+            sub = Subscription(self, info, max_samples=max(int(max_seconds * info.sample_rate), 2 * history))
+            if history:
+                self._history[info.key] = max(self._history.get(info.key, 0), history)
+                for block in self._past(info.key, history):
+                    sub.put(block)
             self._subs.setdefault(info.key, []).append(sub)
-            return sub
+        if history:
+            self._fill_history(sub, history)
+        return sub
 
     def unsubscribe(self, sub: Subscription) -> None:
         with self._lock:
@@ -241,6 +365,8 @@ class Source(ABC):
                 subs.remove(sub)
             if not subs and sub.channel.key in self._subs:
                 del self._subs[sub.channel.key]
+                self._history.pop(sub.channel.key, None)
+                self._rings.pop(sub.channel.key, None)
                 self._remove_channel(sub.channel.key)
 
     def _run(self) -> None:
@@ -258,18 +384,6 @@ class Source(ABC):
                 self._fail_all(exc)
                 self._stop.wait(self.poll_interval_s)
 
-    # ---- configuration (no device I/O) ------------------------------------------------------
-    @classmethod
-    def settings_problems(cls, settings: Mapping[str, Any]) -> list[str]:
-        """Problems with this backend's camera settings, found at configuration time. `settings` holds
-        every field of the camera config; each message names the field, its value and what is allowed."""
-        return []
-
-    @classmethod
-    @abstractmethod
-    def spec_for(cls, settings: Mapping[str, Any]) -> tuple[SourceSpec, str | int, dict[str, Any]]:
-        """(device spec, channel, per-channel options) for one camera's settings."""
-
     # ---- discovery -----------------------------------------------------------------------------
     @classmethod
     def find(cls) -> list[dict[str, Any]]:
@@ -279,30 +393,6 @@ class Source(ABC):
 
 
 # ---- the registry: one shared connection per device ---------------------------------------------
-#: Backends by `source` name; values are "module:Class" so that SDKs are imported only when used.
-SOURCE_TYPES: dict[str, str] = {
-    "simulated": "spectrobot_lerobot.sources.simulated:SimulatedSource",
-    "opendaq": "spectrobot_lerobot.sources.opendaq:OpenDAQSource",
-    "teensy": "spectrobot_lerobot.sources.teensy:TeensySource",
-}
-
-
-def register_source_type(kind: str, target: str | type[Source]) -> None:
-    """Make `source: kind` available (used by `sim/` for its world-fed source)."""
-    SOURCE_TYPES[kind] = target  # type: ignore[assignment]
-
-
-def source_class(kind: str) -> type[Source]:
-    try:
-        target = SOURCE_TYPES[kind]
-    except KeyError:
-        raise ValueError(f"source={kind!r} is unknown; allowed: {sorted(SOURCE_TYPES)}") from None
-    if isinstance(target, str):
-        module, _, name = target.partition(":")
-        return getattr(importlib.import_module(module), name)
-    return target
-
-
 @dataclass
 class _Entry:
     source: Source
@@ -313,7 +403,7 @@ _registry: dict[tuple[str, str], _Entry] = {}
 _registry_lock = threading.Lock()
 
 
-def acquire_source(spec: SourceSpec, factory: Callable[[SourceSpec], Source] | None = None) -> Source:
+def acquire_source(spec: SourceSpec, factory: Callable[[SourceSpec], Source]) -> Source:
     """The open source for `spec`, opening it on first use. Device-wide options must match."""
     with _registry_lock:
         entry = _registry.get(spec.key)
@@ -325,7 +415,7 @@ def acquire_source(spec: SourceSpec, factory: Callable[[SourceSpec], Source] | N
                     "Cameras sharing one device must agree on its device-wide settings.")
             entry.users += 1
             return entry.source
-        source = (factory or source_class(spec.kind))(spec)
+        source = factory(spec)
         source.open()
         _registry[spec.key] = _Entry(source, 1)
         return source

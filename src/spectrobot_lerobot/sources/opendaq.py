@@ -24,7 +24,7 @@ import re
 import threading
 import time
 from collections.abc import Hashable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import Any
 
@@ -32,11 +32,10 @@ import numpy as np
 
 from ..errors import SourceConfigError, SourceConnectionError, SourceLostError, StreamFormatError
 from . import opendaq_properties as props
-from .base import ChannelInfo, Source, SourceSpec
+from .base import DEFAULT_SAMPLE_RATE, ChannelInfo, Source, SourceConfig, SourceSpec, rates_differ
 
 log = logging.getLogger(__name__)
 
-RATE_TOLERANCE = 1e-3  # relative; beyond it the spectrogram's frequency axis would be wrong
 STALL_S = 0.5  # no samples for this long while streaming: the device is lost
 #: While samples flow the link is up; its status (~0.1 ms of SDK calls) is read only this often then,
 #: and on every poll that brought nothing.
@@ -104,12 +103,6 @@ def release_instance() -> None:
         _instance_users = max(0, _instance_users - 1)
 
 
-def instance_users() -> int:
-    """Open device connections (and running `find()` calls) using the shared Instance."""
-    with _instance_lock:
-        return _instance_users
-
-
 # ---- descriptors --------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class DomainTiming:
@@ -140,10 +133,6 @@ def domain_timing(descriptor: Any) -> DomainTiming | None:
     return DomainTiming(delta, Fraction(int(resolution.numerator), int(resolution.denominator)))
 
 
-def rates_differ(actual: float, wanted: float) -> bool:
-    return abs(actual - wanted) > RATE_TOLERANCE * wanted
-
-
 def _unit_symbol(descriptor: Any) -> str:
     unit = descriptor.unit if descriptor is not None else None
     return str(unit.symbol) if unit is not None and unit.symbol else ""
@@ -157,6 +146,40 @@ def _event_descriptor(packet: Any, name: str) -> Any:
         return None
     sdk = _sdk()
     return sdk.IDataDescriptor.cast_from(value) if sdk.IDataDescriptor.can_cast_from(value) else None
+
+
+# ---- the config ----------------------------------------------------------------------------------
+@SourceConfig.register_subclass("opendaq")
+@dataclass(kw_only=True)
+class OpenDAQSourceConfig(SourceConfig):
+    """`source: {type: opendaq, connection: ...}`: any openDAQ device (the paper's Dewesoft IOLITE)."""
+
+    connection: str = ""  # an openDAQ connection string, e.g. daq.nd://192.168.1.20
+    # which signal: its local id (AI0), its name, its channel's name, a global-id tail, or an index
+    channel: int | str = 0
+    channel_properties: dict[str, Any] = field(default_factory=dict)  # written to the signal's channel
+    device_properties: dict[str, Any] = field(default_factory=dict)  # written to the device
+
+    backend = "spectrobot_lerobot.sources.opendaq:OpenDAQSource"
+
+    def problems(self) -> list[str]:
+        problems = super().problems()
+        if not isinstance(self.connection, str) or not _CONNECTION_RE.match(self.connection.strip()):
+            problems.append(f"source.connection={self.connection!r} is invalid for source type 'opendaq': give an "
+                            f"openDAQ connection string such as {CONNECTION_EXAMPLES}")
+        for name in ("channel_properties", "device_properties"):
+            value = getattr(self, name)
+            if not isinstance(value, Mapping) or not all(isinstance(k, str) and k for k in value):
+                problems.append(f"source.{name}={value!r} is invalid for source type 'opendaq': give a mapping "
+                                "of property name to value, e.g. {Range: '10 V'}")
+        return problems
+
+    def spec(self) -> SourceSpec:
+        options = {"sample_rate": float(self.sample_rate), "device_properties": _freeze(self.device_properties)}
+        return SourceSpec("opendaq", self.connection.strip(), options)
+
+    def channel_options(self) -> dict[str, Any]:
+        return {"channel_properties": dict(self.channel_properties)}
 
 
 # ---- per-channel state --------------------------------------------------------------------------
@@ -186,43 +209,11 @@ class OpenDAQSource(Source):
     kind = "opendaq"
     poll_interval_s = 0.03
 
-    # ---- configuration (no device I/O) -------------------------------------------------------
-    @classmethod
-    def settings_problems(cls, settings: Mapping[str, Any]) -> list[str]:
-        problems = []
-        connection = str(settings.get("connection", "") or "").strip()
-        if not _CONNECTION_RE.match(connection):
-            problems.append(f"connection={connection!r} is invalid for source='opendaq': give an openDAQ "
-                            f"connection string such as {CONNECTION_EXAMPLES}")
-        channel = settings.get("channel", 0)
-        if isinstance(channel, bool) or not isinstance(channel, int | str) or channel == "" or (
-                isinstance(channel, int) and channel < 0):
-            problems.append(f"channel={channel!r} is invalid for source='opendaq': give a signal's local id "
-                            "(e.g. 'AI0'), its channel's name, or an index >= 0")
-        for name in ("channel_properties", "device_properties"):
-            value = settings.get(name) or {}
-            if not isinstance(value, Mapping) or not all(isinstance(k, str) and k for k in value):
-                problems.append(f"{name}={value!r} is invalid for source='opendaq': give a mapping of "
-                                "property name to value, e.g. {'Range': '10 V'}")
-        rate = settings.get("sample_rate", 0)
-        if isinstance(rate, bool) or not isinstance(rate, int | float) or rate <= 0:
-            problems.append(f"sample_rate={rate!r} is invalid for source='opendaq': give the device's "
-                            "rate in S/s (> 0)")
-        return problems
-
-    @classmethod
-    def spec_for(cls, settings: Mapping[str, Any]) -> tuple[SourceSpec, str | int, dict[str, Any]]:
-        connection = str(settings.get("connection", "")).strip()
-        options = {"sample_rate": float(settings.get("sample_rate", 20_000.0)),
-                   "device_properties": _freeze(settings.get("device_properties") or {})}
-        channel_options = {"channel_properties": dict(settings.get("channel_properties") or {})}
-        return SourceSpec("opendaq", connection, options), settings.get("channel", 0), channel_options
-
     # ---- lifecycle ---------------------------------------------------------------------------
     def __init__(self, spec: SourceSpec) -> None:
         super().__init__(spec)
         self.connection = spec.address
-        self.sample_rate = float(spec.options.get("sample_rate", 20_000.0))
+        self.sample_rate = float(spec.options.get("sample_rate", DEFAULT_SAMPLE_RATE))
         self._instance: Any = None
         self._device: Any = None
         self._channels: dict[str, _Channel] = {}
@@ -590,10 +581,10 @@ class OpenDAQSource(Source):
             for s in signals:
                 timing = domain_timing(s.domain_signal.descriptor)
                 rate = round(timing.sample_rate, 6) if timing else None
-                config = {"type": "spectrobot", "source": "opendaq", "connection": connection,
-                          "channel": str(s.local_id)}
+                source = {"type": "opendaq", "connection": connection, "channel": str(s.local_id)}
                 if rate:
-                    config["sample_rate"] = rate
+                    source["sample_rate"] = rate
+                config = {"type": "spectrobot", "source": source}
                 entries.append({"type": "spectrobot", "source": "opendaq", "id": f"{connection}#{s.local_id}",
                                 "name": f"{device.name} {s.name}", "connection": connection,
                                 "channel": str(s.local_id), "global_id": str(s.global_id),

@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Hashable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from ..checks import bool_problem, number_problem
 from ..errors import SourceConfigError
-from .base import ChannelInfo, Source, SourceSpec
+from .base import DEFAULT_SAMPLE_RATE, ChannelInfo, SampleBlock, Source, SourceConfig, SourceSpec
 
 N_CHANNELS = 8
 MAX_RATE = 200_000.0
@@ -37,21 +39,65 @@ def ringdown(t: np.ndarray, amplitude: float, freqs: np.ndarray, gains: np.ndarr
     return out
 
 
+def _chunk_seed(seed: int, channel: int, chunk: int, *extra: int) -> list[int]:
+    """Seed entropy for one chunk (or second) of the stream; negative ones (the time before a source
+    was opened, for a full first image) get their own entropy, as numpy seeds must be >= 0."""
+    return [seed, channel, chunk, *extra] if chunk >= 0 else [seed, channel, -chunk, *extra, 1]
+
+
 def noise_floor(seed: int, channel: int, start: int, n: int, sample_rate: float,
                 density: float = NOISE_DENSITY) -> np.ndarray:
     """White noise of the given one-sided PSD (unit^2/Hz), drawn chunk by chunk so it is index-exact."""
     std = np.sqrt(density * sample_rate / 2.0)
     first, last = start // CHUNK, (start + n - 1) // CHUNK
-    parts = [np.random.default_rng([seed, channel, c]).standard_normal(CHUNK) for c in range(first, last + 1)]
+    parts = [np.random.default_rng(_chunk_seed(seed, channel, c)).standard_normal(CHUNK)
+             for c in range(first, last + 1)]
     whole = np.concatenate(parts) if parts else np.empty(0)
     off = start - first * CHUNK
     return std * whole[off:off + n]
 
 
+def channel_number(channel: str | int) -> int:
+    """0..7, or 'ch0'..'ch7'."""
+    text = str(channel).removeprefix("ch")
+    if not isinstance(channel, bool) and text.isdigit() and 0 <= int(text) < N_CHANNELS:
+        return int(text)
+    raise SourceConfigError(f"source.channel={channel!r} is invalid for source type 'simulated': allowed "
+                            f"0..{N_CHANNELS - 1} or 'ch0'..'ch{N_CHANNELS - 1}'")
+
+
+@SourceConfig.register_subclass("simulated")
+@dataclass(kw_only=True)
+class SimulatedSourceConfig(SourceConfig):
+    """`source: {type: simulated}`: a deterministic eight-channel vibration sensor (the default)."""
+
+    seed: int = 0  # the signal's seed: each seed is another sensor
+    paced: bool = True  # true: real time; false: as fast as the camera takes samples (tests, benchmarks)
+
+    backend = "spectrobot_lerobot.sources.simulated:SimulatedSource"
+    max_rate = MAX_RATE
+
+    def problems(self) -> list[str]:
+        problems = super().problems()
+        try:
+            channel_number(self.channel)
+        except SourceConfigError as exc:
+            problems.append(str(exc))
+        for msg in (number_problem("source.seed", self.seed, 0, integer=True),
+                    bool_problem("source.paced", self.paced)):
+            if msg is not None:
+                problems.append(msg)
+        return problems
+
+    def spec(self) -> SourceSpec:
+        return SourceSpec("simulated", f"seed={self.seed}", {"sample_rate": float(self.sample_rate),
+                                                            "paced": self.paced})
+
+
 class SimulatedSignal:
     """The synthetic sensor: `generate(start, n)` gives samples start..start+n-1 of one channel."""
 
-    def __init__(self, seed: int = 0, sample_rate: float = 20_000.0) -> None:
+    def __init__(self, seed: int = 0, sample_rate: float = DEFAULT_SAMPLE_RATE) -> None:
         self.seed = int(seed)
         self.sample_rate = float(sample_rate)
         rng = np.random.default_rng([self.seed, 999])
@@ -80,9 +126,7 @@ class SimulatedSignal:
         if not len(t) or not len(self._modes):
             return out
         for second in range(int(np.floor(t[0] - RING_SECONDS)), int(np.floor(t[-1])) + 1):
-            if second < 0:
-                continue
-            rng = np.random.default_rng([self.seed, channel, second, 7])
+            rng = np.random.default_rng(_chunk_seed(self.seed, channel, second, 7))
             count = rng.poisson(IMPACT_RATE_HZ)
             for _ in range(count):
                 t0 = second + rng.uniform(0.0, 1.0)
@@ -104,32 +148,6 @@ class SimulatedSource(Source):
     poll_interval_s = 0.005
     block = 2048  # unpaced block size
 
-    @classmethod
-    def settings_problems(cls, settings: Mapping[str, Any]) -> list[str]:
-        problems = []
-        fs = settings.get("sample_rate", 0)
-        if not 0 < fs <= MAX_RATE:
-            problems.append(f"sample_rate={fs!r} is invalid for source='simulated': allowed up to {MAX_RATE:g} S/s")
-        try:
-            cls._channel_number(settings.get("channel", 0))
-        except SourceConfigError as exc:
-            problems.append(str(exc))
-        return problems
-
-    @classmethod
-    def spec_for(cls, settings: Mapping[str, Any]) -> tuple[SourceSpec, str | int, dict[str, Any]]:
-        options = {"sample_rate": float(settings.get("sample_rate", 20_000.0)),
-                   "paced": bool(settings.get("paced", True))}
-        return SourceSpec("simulated", f"seed={int(settings.get('seed', 0))}", options), settings.get("channel", 0), {}
-
-    @staticmethod
-    def _channel_number(channel: str | int) -> int:
-        text = str(channel).removeprefix("ch")
-        if text.isdigit() and 0 <= int(text) < N_CHANNELS:
-            return int(text)
-        raise SourceConfigError(f"channel={channel!r} is invalid for source='simulated': "
-                                f"allowed 0..{N_CHANNELS - 1} or 'ch0'..'ch{N_CHANNELS - 1}'")
-
     def _connect(self) -> None:
         seed = int(self.spec.address.removeprefix("seed="))
         self.sample_rate = float(self.spec.options["sample_rate"])
@@ -142,15 +160,29 @@ class SimulatedSource(Source):
         pass
 
     def _add_channel(self, channel: str | int, options: Mapping[str, Any]) -> ChannelInfo:
-        n = self._channel_number(channel)
+        n = channel_number(channel)
         return ChannelInfo(key=n, name=f"ch{n}", sample_rate=self.sample_rate, unit="g")
 
     def _remove_channel(self, key: Hashable) -> None:
         pass
 
+    def _past(self, key: Hashable, samples: int) -> list[SampleBlock]:
+        """The signal is a function of the index: the `samples` before now are generated (the sensor
+        "was running" before connect; before the source opened, at negative indices)."""
+        start = self.produced - samples
+        return [SampleBlock(self.signal.generate(key, start, samples), start, start / self.sample_rate,
+                            self.sample_rate)]
+
     def _poll(self) -> None:
-        with self._lock:
-            keys = list(self._subs)
+        with self._lock:  # held while publishing: a new subscriber's history ends where the stream goes on
+            published = self._produce()
+        if self.paced or not published:
+            self._stop.wait(self.poll_interval_s)
+
+    def _produce(self) -> bool:
+        """Publish what is due (paced: what the wall clock says; unpaced: a block when every subscriber
+        has room). Returns whether anything was published."""
+        keys = list(self._subs)
         if self.paced:
             now = time.monotonic()
             if self._t0 is None:
@@ -162,16 +194,15 @@ class SimulatedSource(Source):
         if n <= 0 or not keys:
             if not keys and self.paced:
                 self.produced += max(n, 0)  # the device keeps sampling while nobody listens
-            self._stop.wait(self.poll_interval_s)
-            return
+            return False
         for key in keys:
             self._publish(key, self.signal.generate(key, self.produced, n), self.produced,
                           self.produced / self.sample_rate, self.sample_rate)
         self.produced += n
-        if self.paced:
-            self._stop.wait(self.poll_interval_s)
+        return True
 
     @classmethod
     def find(cls) -> list[dict[str, Any]]:
         return [{"type": "spectrobot", "source": "simulated", "id": f"simulated:ch{c}", "name": f"simulated ch{c}",
-                 "config": {"type": "spectrobot", "source": "simulated", "channel": c}} for c in range(N_CHANNELS)]
+                 "simulator": True, "config": {"type": "spectrobot", "source": {"type": "simulated", "channel": c}}}
+                for c in range(N_CHANNELS)]

@@ -21,17 +21,20 @@ import threading
 import time
 from collections import deque
 from collections.abc import Hashable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from ..checks import bool_problem, number_problem, text_problem
 from ..errors import SourceConfigError, SourceConnectionError, SourceLostError
 from . import teensy_protocol as tp
-from .base import ChannelInfo, Source, SourceSpec, open_sources
+from .base import ChannelInfo, Source, SourceConfig, SourceSpec, contiguous_runs, open_sources
 
 log = logging.getLogger(__name__)
 
 MAX_AGGREGATE_RATE = 500_000.0  # the ADS8688's conversion rate over all channels
+DEFAULT_RANGE_V = 10.24
 HANDSHAKE_TIMEOUT_S = 2.0
 PROBE_TIMEOUT_S = 0.5
 PJRC_USB_VID = 0x16C0  # Teensy boards; find() probes only these (and SPECTROBOT_TEENSY_PORTS)
@@ -52,22 +55,56 @@ def parse_channel(channel: str | int) -> int:
     text = str(channel).strip().lower().removeprefix("ain").removeprefix("ch")
     if isinstance(channel, int) and not isinstance(channel, bool):
         text = str(channel)
-    if text.isdigit() and 0 <= int(text) < tp.ADC_CHANNELS:
+    if not isinstance(channel, bool) and text.isdigit() and 0 <= int(text) < tp.ADC_CHANNELS:
         return int(text)
-    raise SourceConfigError(f"channel={channel!r} is invalid for source='teensy': the ADS8688 has channels "
-                            f"0..{tp.ADC_CHANNELS - 1} (also 'ch0'..'ch7' or 'AIN0'..'AIN7')")
+    raise SourceConfigError(f"source.channel={channel!r} is invalid for source type 'teensy': the ADS8688 has "
+                            f"channels 0..{tp.ADC_CHANNELS - 1} (also 'ch0'..'ch7' or 'AIN0'..'AIN7')")
 
 
 def range_problem(range_v: Any, unipolar: Any) -> str | None:
-    try:
-        code = tp.range_code(float(range_v), bool(unipolar))
-    except (TypeError, ValueError):
-        code = None
+    if bool_problem("source.unipolar", unipolar) is not None:
+        return bool_problem("source.unipolar", unipolar)
+    code = None
+    if number_problem("source.range", range_v) is None:
+        code = tp.range_code(float(range_v), unipolar)
     if code is not None:
         return None
-    return (f"range={range_v!r} (unipolar={bool(unipolar)}) is invalid for source='teensy': the ADS8688 "
+    return (f"source.range={range_v!r} (unipolar={unipolar}) is invalid for source type 'teensy': the ADS8688 "
             f"allows +-{', +-'.join(f'{r:g}' for r in tp.BIPOLAR_RANGES_V)} V bipolar or "
-            f"0-{', 0-'.join(f'{r:g}' for r in tp.UNIPOLAR_RANGES_V)} V with unipolar=True")
+            f"0-{', 0-'.join(f'{r:g}' for r in tp.UNIPOLAR_RANGES_V)} V with unipolar: true")
+
+
+@SourceConfig.register_subclass("teensy")
+@dataclass(kw_only=True)
+class TeensySourceConfig(SourceConfig):
+    """`source: {type: teensy, port: ...}`: a Teensy 4.1 + ADS8688 (firmware/teensy41_ads8688) over USB."""
+
+    port: str = ""  # the Teensy's serial port, e.g. /dev/ttyACM0 (spectrobot-find lists them)
+    range: float = DEFAULT_RANGE_V  # ADS8688 input range, V: +-10.24, +-5.12, +-2.56 (0-10.24, 0-5.12 unipolar)
+    unipolar: bool = False  # 0..range instead of +-range
+
+    backend = "spectrobot_lerobot.sources.teensy:TeensySource"
+    chain = "teensy"
+    max_rate = MAX_AGGREGATE_RATE
+
+    def problems(self) -> list[str]:
+        problems = super().problems()
+        if text_problem("source.port", self.port, "") is not None:
+            problems.append(f"source.port={self.port!r} is invalid for source type 'teensy': give the Teensy's "
+                            "serial port, e.g. port: /dev/ttyACM0 (`spectrobot-find` lists them)")
+        try:
+            parse_channel(self.channel)
+        except SourceConfigError as exc:
+            problems.append(str(exc))
+        if (msg := range_problem(self.range, self.unipolar)) is not None:
+            problems.append(msg)
+        return problems
+
+    def spec(self) -> SourceSpec:
+        return SourceSpec("teensy", self.port.strip(), {"sample_rate": float(self.sample_rate)})
+
+    def channel_options(self) -> dict[str, Any]:
+        return {"range": float(self.range), "unipolar": self.unipolar}
 
 
 class _Link:
@@ -109,32 +146,6 @@ class TeensySource(Source):
 
     kind = "teensy"
     poll_interval_s = 0.02
-
-    # ---- configuration (no I/O) -----------------------------------------------------------------
-    @classmethod
-    def settings_problems(cls, settings: Mapping[str, Any]) -> list[str]:
-        problems = []
-        if not str(settings.get("port", "") or "").strip():
-            problems.append("port='' is invalid for source='teensy': give the Teensy's serial port, e.g. "
-                            "port='/dev/ttyACM0' (`spectrobot-find` lists them)")
-        try:
-            parse_channel(settings.get("channel", 0))
-        except SourceConfigError as exc:
-            problems.append(str(exc))
-        if (msg := range_problem(settings.get("range", 10.24), settings.get("unipolar", False))) is not None:
-            problems.append(msg)
-        fs = settings.get("sample_rate", 0)
-        if not isinstance(fs, int | float) or not 0 < fs <= MAX_AGGREGATE_RATE:
-            problems.append(f"sample_rate={fs!r} is invalid for source='teensy': the ADS8688 converts at most "
-                            f"{MAX_AGGREGATE_RATE:g} S/s over all channels, so 0 < sample_rate <= "
-                            f"{MAX_AGGREGATE_RATE:g} / (number of channels in use)")
-        return problems
-
-    @classmethod
-    def spec_for(cls, settings: Mapping[str, Any]) -> tuple[SourceSpec, str | int, dict[str, Any]]:
-        spec = SourceSpec("teensy", str(settings["port"]), {"sample_rate": float(settings["sample_rate"])})
-        options = {"range": float(settings.get("range", 10.24)), "unipolar": bool(settings.get("unipolar", False))}
-        return spec, settings.get("channel", 0), options
 
     # ---- lifecycle --------------------------------------------------------------------------------
     def __init__(self, spec: SourceSpec) -> None:
@@ -207,7 +218,7 @@ class TeensySource(Source):
     # ---- channels -----------------------------------------------------------------------------------
     def _add_channel(self, channel: str | int, options: Mapping[str, Any]) -> ChannelInfo:
         ch = parse_channel(channel)
-        range_v, unipolar = options.get("range", 10.24), options.get("unipolar", False)
+        range_v, unipolar = options.get("range", DEFAULT_RANGE_V), options.get("unipolar", False)
         if (msg := range_problem(range_v, unipolar)) is not None:
             raise SourceConfigError(msg)
         code = tp.range_code(float(range_v), bool(unipolar))
@@ -361,7 +372,7 @@ class TeensySource(Source):
             blocks = list(self._blocks)
             self._blocks.clear()
             codes = dict(self._channels)
-        for first, mask, data in _merge_runs(blocks):
+        for first, mask, data in contiguous_runs(blocks):
             for column, ch in enumerate(tp.channels_of(mask)):
                 if ch in codes:
                     self._publish(ch, tp.codes_to_volts(data[:, column], codes[ch]), first, first / self.sample_rate,
@@ -427,23 +438,10 @@ class TeensySource(Source):
                 found.append({
                     "type": "spectrobot", "source": "teensy", "id": f"teensy:{port}:AIN{ch}",
                     "name": f"{hello.device_model} {hello.adc_model} AIN{ch} on {port} (firmware {hello.firmware})",
-                    "config": {"type": "spectrobot", "source": "teensy", "port": port, "channel": ch}})
+                    "config": {"type": "spectrobot", "source": {"type": "teensy", "port": port, "channel": ch}}})
         return found
 
 
 def _fewer_channels(limit: float, rate: float) -> str:
     most = int(limit // rate)
     return f"use at most {most} channels or a lower sample_rate" if most else "use a lower sample_rate"
-
-
-def _merge_runs(blocks: list[tuple[int, int, np.ndarray]]) -> list[tuple[int, int, np.ndarray]]:
-    """Joins consecutive frames with contiguous indices and the same channels into one block each."""
-    runs: list[tuple[int, int, list[np.ndarray]]] = []
-    end = None
-    for first, mask, codes in blocks:
-        if runs and first == end and mask == runs[-1][1]:
-            runs[-1][2].append(codes)
-        else:
-            runs.append((first, mask, [codes]))
-        end = first + len(codes)
-    return [(first, mask, parts[0] if len(parts) == 1 else np.concatenate(parts)) for first, mask, parts in runs]

@@ -1,0 +1,47 @@
+"""A reduced run of benchmarks/bench_tactile_probe.py: the simulated world reproduces the paper's ordering,
+long windows hold the content when the bin is chosen, short windows do not, the top camera never does.
+(Deterministic: seeded world, seeded folds; the full 40-per-class table is in docs/simulation.md.)"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parents[2] / "benchmarks"))
+import bench_tactile_probe as probe  # noqa: E402
+
+from spectrobot_lerobot.sim.world import CLASSES  # noqa: E402
+
+PER_CLASS = 8
+
+
+@pytest.fixture(scope="module")
+def runs() -> list[dict]:
+    names = ("20k_nfft512", "20k_nfft64")
+    return [probe.run_episode((0, i, 20_000, names)) for i in range(4 * PER_CLASS)]
+
+
+def accuracy(runs: list[dict], name: str, offset: int) -> float:
+    labels = np.array([CLASSES.index(r["content"]) for r in runs])
+    images = np.stack([r["frames"][name][offset] for r in runs]).astype(np.float32)
+    return probe.probe(probe.band_features(images, 10_000.0), labels)
+
+
+@pytest.mark.timeout(300)
+def test_the_long_window_tells_the_content_when_the_bin_is_chosen(runs):
+    assert accuracy(runs, "20k_nfft512", 0) >= 0.85
+    assert accuracy(runs, "20k_nfft512", -probe.COMMIT_FRAMES) >= 0.85
+
+
+@pytest.mark.parametrize("offset", [-probe.COMMIT_FRAMES, 0, 30])
+def test_the_short_window_no_longer_does(runs, offset):
+    assert accuracy(runs, "20k_nfft64", offset) <= 0.5
+
+
+def test_the_top_camera_cannot_see_the_content(runs):
+    labels = np.array([CLASSES.index(r["content"]) for r in runs])
+    top = np.stack([r["top"][::4, ::4].reshape(-1) for r in runs]).astype(np.float32)
+    assert probe.probe(top, labels) <= 0.5
