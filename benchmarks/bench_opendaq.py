@@ -137,10 +137,11 @@ def main() -> int:
 
     from spectrobot_lerobot.camera import SpectrobotCamera
     from spectrobot_lerobot.config import SpectrobotCameraConfig
+    from spectrobot_lerobot.sources import OpenDAQSourceConfig
 
     server = start_server(args.cameras, args.rate)
     cameras = [SpectrobotCamera(SpectrobotCameraConfig(
-        source="opendaq", connection=f"daq.nd://127.0.0.1:{PORT}", channel=f"AI{i}", sample_rate=args.rate,
+        source=OpenDAQSourceConfig(connection=f"daq.nd://127.0.0.1:{PORT}", channel=f"AI{i}", sample_rate=args.rate),
         n_fft=args.n_fft, db_min=-70, db_max=40)) for i in range(args.cameras)]
     try:
         for cam in cameras:

@@ -1,31 +1,22 @@
 """Stream the simulated tactile camera for a few seconds: a PNG strip of frames and printed frame statistics.
 
 Run: .venv/bin/python examples/stream_simulated.py --seconds 4 --out outputs/stream
-Any camera setting can be given as --set key=value (e.g. --set n_fft=64 --set sample_rate=200000).
+Any camera setting can be given as one mapping, as in --robot.cameras:
+  --camera "{n_fft: 64, source: {type: simulated, sample_rate: 200000, channel: 3}}"
 """
 
 from __future__ import annotations
 
 import argparse
-import ast
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
+import yaml
 
-from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig
-
-
-def parse_sets(pairs: list[str]) -> dict:
-    out = {}
-    for pair in pairs:
-        key, _, value = pair.partition("=")
-        try:
-            out[key] = ast.literal_eval(value)
-        except (ValueError, SyntaxError):
-            out[key] = value
-    return out
+from spectrobot_lerobot import SpectrobotCamera
+from spectrobot_lerobot.config import camera_config
 
 
 def main() -> None:
@@ -33,10 +24,10 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--frames-in-strip", type=int, default=6)
     ap.add_argument("--out", type=Path, default=Path("outputs/stream"))
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a camera setting")
+    ap.add_argument("--camera", default="{}", metavar="MAPPING", help="camera settings, as in --robot.cameras")
     args = ap.parse_args()
 
-    cfg = SpectrobotCameraConfig(**parse_sets(args.set))
+    cfg = camera_config(yaml.safe_load(args.camera))
     cam = SpectrobotCamera(cfg)
     s = cfg.spectrogram_settings()
     print(f"{cam}: {s.sample_rate:g} S/s, n_fft {s.n_fft}, {s.f_min:g}-{s.band_max:g} Hz, "

@@ -26,5 +26,6 @@ if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$WANT" ]; then
   "$VENV/bin/python" -c 'import spectrobot_lerobot, lerobot' || { echo "spectrobot: install failed" >&2; exit 1; }
   echo "$WANT" > "$STAMP"
 fi
+source "$ROOT/scripts/system-deps.sh"
 export PATH="$VENV/bin:$PATH"
 export HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}"

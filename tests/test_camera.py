@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig, render_spectrogram
-from spectrobot_lerobot.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError, SourceLostError
 from spectrobot_lerobot.config import camera_config
+from spectrobot_lerobot.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError, SourceLostError
 from spectrobot_lerobot.sources import SimulatedSourceConfig, SourceConfig, SourceSpec, open_sources
 from spectrobot_lerobot.sources.simulated import SimulatedSignal, SimulatedSource
 

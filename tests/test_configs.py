@@ -41,3 +41,5 @@ def test_record_configs_parse_with_lerobots_own_config(path):
         name = path.stem.removeprefix("record_sim_")
         assert (tactile.sample_rate, tactile.n_fft) == PAPER[name][:2]
     assert cfg.dataset.push_to_hub is False
+    encoder = cfg.dataset.rgb_encoder  # lossless tactile video in every shipped recording config
+    assert (encoder.vcodec, encoder.crf, encoder.pix_fmt) == ("h264", 0, "yuvj444p")

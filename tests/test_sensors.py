@@ -24,7 +24,8 @@ PAPER_UNITS = {
 
 
 def test_the_papers_seven_sensors_with_their_units():
-    assert {name: p.unit for name, p in SENSORS.items()} == PAPER_UNITS
+    assert {name: p.unit for name, p in SENSORS.items() if p.from_paper} == PAPER_UNITS
+    assert {name for name, p in SENSORS.items() if not p.from_paper} == {"contact_microphone"}
     assert {n for n, p in SENSORS.items() if p.evaluated_on_teensy} == {"mems_accelerometer", "iepe_dragonfly",
                                                                         "pzt_disk"}
     for preset in SENSORS.values():
@@ -68,6 +69,17 @@ def test_the_teensy_source_takes_the_low_cost_chain():
     chain = sensor_preset("pzt_disk").chain("teensy")
     assert (cfg.db_min, cfg.db_max) == (chain.db_min, chain.db_max)
     assert chain.db_min > sensor_preset("pzt_disk").chain("daq").db_min  # a noisier chain, a higher floor
+
+
+def test_the_soundcard_source_takes_the_soundcard_chain_where_a_preset_has_one():
+    from spectrobot_lerobot.sources.soundcard import SoundcardSourceConfig
+
+    for name in ("pzt_disk", "contact_microphone"):  # the sound-card chain's voltage sensors
+        cfg = SpectrobotCameraConfig(sensor=name, source=SoundcardSourceConfig(device="USB", sample_rate=48_000))
+        chain = sensor_preset(name).chain("soundcard")
+        assert (cfg.db_min, cfg.db_max, cfg.f_max) == (chain.db_min, chain.db_max, min(chain.f_max, 24_000))
+    with pytest.raises(ValueError, match="sensor='strain_gauge' has no preset for the 'soundcard'.*daq, teensy"):
+        SpectrobotCameraConfig(sensor="strain_gauge", source=SoundcardSourceConfig(device="USB"))
 
 
 @pytest.mark.parametrize(("changes", "names"), [

@@ -269,10 +269,11 @@ size_t sb_pack_start_body(uint8_t out[SB_START_BODY], const sb_config_result *r)
 }
 
 size_t sb_pack_stop_body(uint8_t out[SB_STOP_BODY], uint32_t frames_sent, uint32_t overflow_events,
-                         uint64_t dropped_scans) {
+                         uint64_t dropped_scans, uint64_t end_index) {
     sb_put_u32(out, frames_sent);
     sb_put_u32(out + 4, overflow_events);
     sb_put_u64(out + 8, dropped_scans);
+    sb_put_u64(out + 16, end_index);
     return SB_STOP_BODY;
 }
 
@@ -303,6 +304,7 @@ void sb_ring_reset(sb_ring *r, uint16_t channel_count, uint16_t scans_per_frame)
     r->overflow_pending = 0;
     r->overflow_events = 0;
     r->dropped_scans = 0;
+    r->sent_end = 0;
 }
 
 void sb_ring_push_scan(sb_ring *r, const uint16_t *codes) {
@@ -333,6 +335,8 @@ const sb_slot *sb_ring_peek(const sb_ring *r) {
 }
 
 void sb_ring_pop(sb_ring *r) {
+    const sb_slot *s = &r->slots[r->tail % SB_RING_SLOTS];
+    r->sent_end = s->first_index + s->scans;
     SB_BARRIER();
     r->tail = r->tail + 1;
 }
@@ -344,4 +348,86 @@ void sb_slot_frame(const sb_slot *s, uint32_t counter, uint8_t channel_mask, uin
                    channel_mask, channel_count, bytes};
     sb_encode_header(hdr, &h);
     *crc = sb_crc32_update(0, (const uint8_t *)s->samples, bytes);
+}
+
+/* ---- the device's command rules ----------------------------------------------------------- */
+void sb_device_init(sb_device *d, uint32_t timer_clock_hz, uint32_t max_aggregate_rate) {
+    sb_zero(d, sizeof *d);
+    d->timer_clock_hz = timer_clock_hz;
+    d->max_aggregate_rate = max_aggregate_rate;
+}
+
+static void sb_decide_config(sb_device *d, const sb_header *h, const uint8_t *payload, sb_decision *out) {
+    sb_config c;
+    if (!sb_unpack_config(payload, h->payload_length, &c)) {
+        out->status = SB_ERR_MALFORMED;
+        out->reason = "malformed CONFIG (the payload must be 16 bytes)";
+        return;
+    }
+    if (c.channel_mask && d->streaming) { /* a stream ends only with STOP, whose reply says where */
+        out->status = SB_ERR_BUSY;
+        out->reason = "streaming: send STOP before a CONFIG that selects channels";
+        return;
+    }
+    out->status = (uint8_t)sb_check_config(&c, d->timer_clock_hz, d->max_aggregate_rate, &out->result,
+                                           &out->reason);
+    if (out->status != SB_OK || !c.channel_mask) return; /* refused, or a rate query: nothing changes */
+    d->config = out->result;
+    d->configured = 1;
+    out->action = SB_DO_CONFIGURE;
+}
+
+void sb_device_decide(sb_device *d, const sb_header *h, const uint8_t *payload, sb_decision *out) {
+    sb_zero(out, sizeof *out);
+    out->command = h->type;
+    out->token = h->counter;
+    out->status = SB_OK;
+    out->reason = "";
+    switch (h->type) {
+    case SB_TYPE_HELLO: break;
+    case SB_TYPE_CONFIG: sb_decide_config(d, h, payload, out); break;
+    case SB_TYPE_START:
+        if (d->streaming) {
+            out->status = SB_ERR_BUSY;
+            out->reason = "already streaming: send STOP first";
+        } else if (!d->configured) {
+            out->status = SB_ERR_NOT_CONFIGURED;
+            out->reason = "START before a CONFIG selected channels";
+        } else {
+            d->streaming = 1;
+            out->action = SB_DO_START;
+        }
+        break;
+    case SB_TYPE_STOP:
+        if (d->streaming) out->action = SB_DO_STOP;
+        d->streaming = 0;
+        break;
+    default:
+        out->status = SB_ERR_UNKNOWN_COMMAND;
+        out->reason = "unknown command";
+        break;
+    }
+}
+
+size_t sb_device_reply(const sb_device *d, const sb_decision *dec, const sb_identity *id, const sb_ring *ring,
+                       uint8_t *out, size_t capacity) {
+    uint8_t body[SB_HELLO_BODY];
+    size_t n = 0;
+    if (dec->status == SB_OK) {
+        switch (dec->command) {
+        case SB_TYPE_HELLO: {
+            sb_identity now = *id;
+            now.streaming = d->streaming;
+            n = sb_pack_hello_body(body, &now);
+            break;
+        }
+        case SB_TYPE_CONFIG: n = sb_pack_config_body(body, &dec->result); break;
+        case SB_TYPE_START: n = sb_pack_start_body(body, &d->config); break;
+        case SB_TYPE_STOP: /* while idle: the last stream's counters, which the ring keeps until START */
+            n = sb_pack_stop_body(body, ring->tail, ring->overflow_events, ring->dropped_scans, ring->sent_end);
+            break;
+        default: break;
+        }
+    }
+    return sb_encode_reply(out, capacity, dec->command, dec->token, dec->status, body, n, dec->reason);
 }

@@ -131,7 +131,7 @@ typedef struct {
 
 typedef struct {
     uint8_t firmware[3];
-    uint8_t streaming;
+    uint8_t streaming; /* sb_device_reply fills it from the device state */
     uint32_t max_aggregate_rate;
     uint32_t timer_clock_hz;
     uint32_t serial;
@@ -143,7 +143,7 @@ typedef struct {
 #define SB_HELLO_BODY 56
 #define SB_CONFIG_BODY 20
 #define SB_START_BODY 4
-#define SB_STOP_BODY 16
+#define SB_STOP_BODY 24
 
 int sb_range_code_valid(uint8_t code);
 size_t sb_pack_config(uint8_t out[SB_CONFIG_PAYLOAD], const sb_config *c);
@@ -158,7 +158,7 @@ size_t sb_pack_hello_body(uint8_t out[SB_HELLO_BODY], const sb_identity *id);
 size_t sb_pack_config_body(uint8_t out[SB_CONFIG_BODY], const sb_config_result *r);
 size_t sb_pack_start_body(uint8_t out[SB_START_BODY], const sb_config_result *r);
 size_t sb_pack_stop_body(uint8_t out[SB_STOP_BODY], uint32_t frames_sent, uint32_t overflow_events,
-                         uint64_t dropped_scans);
+                         uint64_t dropped_scans, uint64_t end_index);
 /* A reply frame: status byte, then the body (status OK) or the reason text (otherwise). */
 size_t sb_encode_reply(uint8_t *out, size_t capacity, uint8_t command_type, uint32_t token, uint8_t status,
                        const uint8_t *body, size_t body_len, const char *reason);
@@ -173,11 +173,12 @@ typedef struct {
 
 /* Single producer (the timer interrupt) and single consumer (the main loop). A full ring discards
  * the frame being filled, never a queued one, and flags the next committed frame, so first_index
- * gaps stay exact. */
+ * gaps stay exact. Every frame holds exactly scans_per_frame scans: a partly filled one is never sent.
+ * The counters describe the stream since the last reset (START) and stay until the next one. */
 typedef struct {
     sb_slot slots[SB_RING_SLOTS];
-    volatile uint32_t head; /* slots committed, ever */
-    volatile uint32_t tail; /* slots consumed, ever */
+    volatile uint32_t head; /* slots committed since reset */
+    volatile uint32_t tail; /* slots consumed (sent) since reset: the STOP reply's frames_sent */
     uint32_t fill; /* samples in slot head % SB_RING_SLOTS */
     uint16_t channel_count;
     uint16_t scans_per_frame;
@@ -185,17 +186,50 @@ typedef struct {
     uint8_t overflow_pending;
     uint32_t overflow_events;
     uint64_t dropped_scans;
+    uint64_t sent_end; /* first_index + scans of the last frame consumed: the STOP reply's end_index */
 } sb_ring;
 
 void sb_ring_reset(sb_ring *r, uint16_t channel_count, uint16_t scans_per_frame);
 /* Interrupt side: one scan of channel_count codes. */
 void sb_ring_push_scan(sb_ring *r, const uint16_t *codes);
-/* Main-loop side: the oldest committed frame, or NULL; release it with sb_ring_pop. */
+/* Main-loop side: the oldest committed frame, or NULL; release it with sb_ring_pop once it is sent. */
 const sb_slot *sb_ring_peek(const sb_ring *r);
 void sb_ring_pop(sb_ring *r);
 /* The data frame for a slot: header into hdr, CRC-32 of the payload into *crc. */
 void sb_slot_frame(const sb_slot *s, uint32_t counter, uint8_t channel_mask, uint8_t channel_count,
                    uint8_t hdr[SB_HEADER_SIZE], uint32_t *crc);
+
+/* ---- the device's command rules (docs/teensy-protocol.md, section 2.1) ---------------------- */
+typedef struct {
+    uint32_t timer_clock_hz;
+    uint32_t max_aggregate_rate;
+    sb_config_result config; /* the stored configuration; valid when configured */
+    uint8_t configured;      /* a CONFIG selecting channels was accepted since power-up */
+    uint8_t streaming;
+} sb_device;
+
+enum sb_action {
+    SB_DO_NOTHING = 0,
+    SB_DO_CONFIGURE = 1, /* program the ADC with d->config, then send the reply */
+    SB_DO_START = 2,     /* send the reply, then reset the ring and start sampling */
+    SB_DO_STOP = 3       /* stop sampling, then send the reply (it reports the ring's counters) */
+};
+
+typedef struct {
+    uint8_t command;
+    uint32_t token;
+    uint8_t status;
+    const char *reason;      /* status != SB_OK: the reply's text */
+    uint8_t action;          /* enum sb_action */
+    sb_config_result result; /* CONFIG: what the reply reports */
+} sb_decision;
+
+void sb_device_init(sb_device *d, uint32_t timer_clock_hz, uint32_t max_aggregate_rate);
+/* Applies one decoded command to the device state and says what the caller must do. */
+void sb_device_decide(sb_device *d, const sb_header *h, const uint8_t *payload, sb_decision *out);
+/* The reply frame for a decision (after the caller did the decision's action, for STOP). */
+size_t sb_device_reply(const sb_device *d, const sb_decision *dec, const sb_identity *id, const sb_ring *ring,
+                       uint8_t *out, size_t capacity);
 
 #ifdef __cplusplus
 }

@@ -5,6 +5,8 @@ Importing this package registers the camera type `spectrobot` with LeRobot (`--r
 LeRobot imports it through the `lerobot_camera_spectrobot` shim.
 """
 
+import os as _os
+
 from . import sim  # registers the simulated robot, teleoperator, env and source
 from .camera import FrameInfo, SpectrobotCamera
 from .config import SpectrobotCameraConfig
@@ -30,3 +32,19 @@ __all__ = [
     "write_episode",
 ]
 __version__ = "0.1.0"
+
+
+def _quiet_ffmpeg() -> None:
+    """LeRobot's video encoder hands FFmpeg's log back to FFmpeg's own stderr printer after every episode,
+    which then prints the x264 statistics and, for the full-range pixel format that keeps tactile frames
+    lossless, a deprecation note per frame. Keep FFmpeg to its errors (SPECTROBOT_FFMPEG_LOG=warning|info
+    to see more)."""
+    try:
+        import av
+    except ImportError:
+        return
+    level = _os.environ.get("SPECTROBOT_FFMPEG_LOG", "error").upper()
+    av.logging.set_libav_level(getattr(av.logging, level, av.logging.ERROR))
+
+
+_quiet_ffmpeg()

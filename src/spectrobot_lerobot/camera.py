@@ -1,10 +1,11 @@
-"""SpectrobotCamera: joins one source subscription to one streaming spectrogram, as a LeRobot camera.
+"""SpectrobotCamera: joins source subscriptions (one per channel shown) to the frame maker, as a LeRobot camera.
 
 Every 1/fps the frame clock (one thread for all cameras of one frame rate) ticks the camera: the
-samples that arrived since the last tick go to the engine, and a new frame is published when there
+samples that arrived since the last tick go to the frame maker, and a new frame is published when there
 were any. A source that stops delivering therefore stops the frames, and `read_latest()` notices it:
 it raises the source's own error (naming the device) as soon as the source reports one, and a
-TimeoutError once the newest frame is older than `max_age_ms`.
+TimeoutError once the newest frame is older than `max_age_ms`. With `raw_dir` the camera also keeps every
+sample it received, every frame it made and every frame it handed out (sidecar.py).
 """
 
 from __future__ import annotations
@@ -22,12 +23,14 @@ from . import frame_clock
 from .config import SpectrobotCameraConfig
 from .errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
 from .frames import FrameMaker
+from .sidecar import RawChannel, RawRecorder
 from .sources.base import (
     Source,
     Subscription,
     acquire_source,
     check_rate,
     contiguous_runs,
+    fresh_error,
     release_source,
     source_types,
 )
@@ -44,12 +47,13 @@ class FrameInfo:
 
     frame: int  # frames produced since connect(), from 1
     timestamp: float  # time.perf_counter() when the frame was made
-    newest_index: int  # stream index of the newest sample in the frame
+    newest_index: int  # stream index of the newest sample in the frame (of the first channel)
     device_time: float  # device clock (s) at that sample
     lost_samples: int  # samples missing from the stream since connect() (drawn black)
     discontinuities: int  # times the device restarted its sample count (image started afresh)
     columns: int = 0  # image columns made so far (>= width: the image shows a full history)
     source_stats: dict[str, Any] | None = None  # the backend's link counters, where it keeps them (Teensy)
+    newest_indices: tuple[int, ...] = ()  # per channel shown, the stream index of its newest sample
 
 
 class SpectrobotCamera(Camera):
@@ -61,9 +65,11 @@ class SpectrobotCamera(Camera):
         self.spectrogram = config.spectrogram_settings()
         self._source_cls = config.source.source_class()
         self.spec = config.source.spec()
-        self.channel, self.channel_options = config.source.channel, config.source.channel_options()
+        self.channels = config.channel_list
+        self.channel, self.channel_options = self.channels[0], config.source.channel_options()
         self._source: Source | None = None
-        self._sub: Subscription | None = None
+        self._subs: list[Subscription] = []
+        self._raw: RawRecorder | None = None
         self._connected = False
         self._fps = float(config.fps)
         self._cond = threading.Condition()
@@ -75,7 +81,13 @@ class SpectrobotCamera(Camera):
         self.unit: str | None = config.unit  # the image's physical unit, known once connected
 
     def __str__(self) -> str:
-        return f"SpectrobotCamera({self.spec.kind} {self.spec.address}, channel {self.channel!r})"
+        shown = f"channel {self.channel!r}" if len(self.channels) == 1 else f"channels {self.channels!r}"
+        return f"SpectrobotCamera({self.spec.kind} {self.spec.address}, {shown})"
+
+    @property
+    def _sub(self) -> Subscription | None:
+        """The first channel's subscription."""
+        return self._subs[0] if self._subs else None
 
     # ---- lifecycle ----------------------------------------------------------------------------
     @property
@@ -89,33 +101,43 @@ class SpectrobotCamera(Camera):
         (about one image span, logged), then `warmup_s` more."""
         if self.is_connected:
             raise DeviceAlreadyConnectedError(f"{self} is already connected")
-        history = self.spectrogram.history if warmup else 0
+        history = self.spectrogram.history * self.config.decimate if warmup else 0
         source = acquire_source(self.spec, self._source_cls)
-        sub = None
-        try:
-            sub = source.subscribe(self.channel, self.channel_options,
-                                   max_seconds=max(10.0, 2 * self.spectrogram.seconds), history=history)
-            check_rate(sub, self.config.sample_rate, str(self))
-        except BaseException:
-            if sub is not None:
-                source.unsubscribe(sub)
-            release_source(source)
-            raise
-        self._maker = FrameMaker(self.config, sub.unit, str(self))
-        self.unit = self._maker.unit
-        self._source, self._sub = source, sub
-        self._frame, self._info, self._consumed, self._error = None, None, 0, None
-        self._frames = 0
-        self._connected = True
-        frame_clock.join(self._fps, self._tick)
-        try:
-            self._wait_for_frame(0, FIRST_FRAME_TIMEOUT_S + 2.0 / self._fps)
+        subs: list[Subscription] = []
+        joined = False
+        try:  # everything a failing step leaves behind is undone: subscriptions, clock, sidecar, the user
+            seconds = max(10.0, 2 * self.spectrogram.seconds)
+            for channel in self.channels:
+                subs.append(source.subscribe(channel, self.channel_options, max_seconds=seconds, history=history))
+                check_rate(subs[-1], self.config.sample_rate, str(self))
+            self._maker = FrameMaker(self.config, [sub.unit for sub in subs], str(self))
+            self.unit = self._maker.unit
+            if self.config.raw_dir is not None:
+                self._raw = RawRecorder(self.config.raw_dir, str(self), self.config,
+                                        [RawChannel(s.channel.name, s.unit, s.sample_rate) for s in subs])
+            self._source, self._subs = source, subs
+            self._frame, self._info, self._consumed, self._error = None, None, 0, None
+            self._frames = 0
+            self._connected = True
+            frame_clock.join(self._fps, self._tick)
+            joined = True
+            # the first tick also turns a backfilled history into columns: allow for it (1 s per million samples)
+            first_frame_s = FIRST_FRAME_TIMEOUT_S + 2.0 / self._fps + history * len(subs) / 1e6
+            self._wait_for_frame(0, first_frame_s, record=False)
             if warmup:
                 self._wait_for_history()
                 if self.config.warmup_s:
                     time.sleep(self.config.warmup_s)
         except BaseException:
-            self.disconnect()
+            self._connected = False
+            if joined:
+                frame_clock.leave(self._fps, self._tick)
+            for sub in subs:
+                source.unsubscribe(sub)
+            release_source(source)
+            if self._raw is not None:
+                self._raw.close()
+            self._source, self._subs, self._raw = None, [], None
             raise
 
     def _wait_for_history(self) -> None:
@@ -135,7 +157,7 @@ class SpectrobotCamera(Camera):
         with self._cond:
             while self._info is None or self._info.columns < s.width:
                 if self._error is not None:
-                    raise self._error
+                    raise fresh_error(self._error)
                 remaining = deadline - time.perf_counter()
                 if remaining <= 0 or not self._connected:
                     have = self._info.columns if self._info else 0
@@ -151,70 +173,86 @@ class SpectrobotCamera(Camera):
         self._connected = False
         with self._cond:
             self._cond.notify_all()
-        if self._source is not None and self._sub is not None:
-            self._source.unsubscribe(self._sub)
+        if self._source is not None:
+            for sub in self._subs:
+                self._source.unsubscribe(sub)
             release_source(self._source)
-        self._source, self._sub = None, None
+        if self._raw is not None:
+            self._raw.close()
+        self._source, self._subs, self._raw = None, [], None
 
     # ---- the worker ---------------------------------------------------------------------------
     def _tick(self) -> None:
-        """One frame period: feed what arrived to the engine and publish a frame if anything did."""
-        assert self._sub is not None
+        """One frame period: feed what arrived to the frame maker and publish a frame if anything did."""
+        assert self._subs and self._maker is not None
+        arrived = []
         try:
-            blocks = self._sub.read(timeout=0.0)
+            for sub in self._subs:
+                arrived.append(sub.read(timeout=0.0))
         except Exception as exc:  # the source's fault: keep it for the readers, retry next tick
             with self._cond:
                 self._error = exc
                 self._cond.notify_all()
             return
-        if blocks:
+        if not any(arrived):
+            return
+        for k, blocks in enumerate(arrived):
+            if self._raw is not None:
+                self._raw.blocks(k, blocks)
             for first_index, _, data in contiguous_runs([(b.first_index, None, b.data) for b in blocks]):
-                self._push(data, first_index)
-            self._frames += 1
-            self._publish(self._frames, blocks[-1])
-
-    def _push(self, data: np.ndarray, first_index: int) -> None:
-        assert self._maker is not None
-        self._maker.push(data, first_index)
+                self._maker.push(data, first_index, k)
+        self._frames += 1
+        newest = next(blocks[-1] for blocks in arrived if blocks)
+        self._publish(self._frames, newest)
 
     def _publish(self, number: int, newest: Any) -> None:
         maker = self._maker
         assert maker is not None
-        last = newest.end_index - 1
+        newest_indices = tuple(c.newest_index if c.newest_index is not None else -1 for c in maker.channels)
         info = FrameInfo(
             frame=number,
             timestamp=time.perf_counter(),
-            newest_index=last,
+            newest_index=newest_indices[0],
             device_time=newest.device_time + (len(newest.data) - 1) / newest.sample_rate,
             lost_samples=maker.lost_samples,
             discontinuities=maker.discontinuities,
             columns=maker.columns,
             source_stats=dict(stats) if (stats := getattr(self._source, "stats", None)) else None,
+            newest_indices=newest_indices,
         )
         image = maker.image()
         with self._cond:
             self._frame, self._info, self._error = image, info, None
             self._cond.notify_all()
+        if self._raw is not None:
+            self._raw.frame(number, newest_indices, info.device_time, time.monotonic(), info.lost_samples)
 
     # ---- reading ------------------------------------------------------------------------------
     def _require_connected(self) -> None:
         if not self.is_connected:
             raise DeviceNotConnectedError(f"{self} is not connected. Call connect() first.")
 
-    def _wait_for_frame(self, after: int, timeout_s: float) -> np.ndarray:
-        """The newest frame numbered above `after`, waiting up to `timeout_s`."""
+    def _wait_for_frame(self, after: int, timeout_s: float, record: bool = True, call: str = "read") -> np.ndarray:
+        """The newest frame numbered above `after`, waiting up to `timeout_s`. A fault the source reports
+        wins over an older frame not yet returned: a frame from before an outage is not news."""
         deadline = time.perf_counter() + timeout_s
         with self._cond:
-            while self._info is None or self._info.frame <= after:
+            while True:
                 if self._error is not None:
-                    raise self._error
+                    raise fresh_error(self._error)
+                if not self._connected:
+                    raise DeviceNotConnectedError(f"{self} was disconnected while a read waited for a frame")
+                if self._info is not None and self._info.frame > after:
+                    break
                 remaining = deadline - time.perf_counter()
-                if remaining <= 0 or not self._connected:
+                if remaining <= 0:
                     raise TimeoutError(f"{self}: no new frame within {timeout_s * 1e3:.0f} ms "
                                        f"(is the device streaming?)")
                 self._cond.wait(remaining)
             assert self._frame is not None
             self._consumed = self._info.frame
+            if record and self._raw is not None:
+                self._raw.delivered(self._info.frame, call)
             return self._frame
 
     def read(self) -> np.ndarray:
@@ -227,7 +265,7 @@ class SpectrobotCamera(Camera):
     def async_read(self, timeout_ms: float = 200) -> np.ndarray:
         """The newest frame not yet returned by read/async_read, waiting up to `timeout_ms` for one."""
         self._require_connected()
-        return self._wait_for_frame(self._consumed, timeout_ms / 1e3)
+        return self._wait_for_frame(self._consumed, timeout_ms / 1e3, call="async_read")
 
     def read_latest(self, max_age_ms: int = 500) -> np.ndarray:
         """The newest frame, without waiting. Raises the source's error if it reported one, or
@@ -236,13 +274,15 @@ class SpectrobotCamera(Camera):
         with self._cond:
             frame, info, error = self._frame, self._info, self._error
         if error is not None:
-            raise error
+            raise fresh_error(error)
         if frame is None or info is None:
             raise RuntimeError(f"{self} has not produced a frame yet")
         age_ms = (time.perf_counter() - info.timestamp) * 1e3
         if age_ms > max_age_ms:
             raise TimeoutError(f"{self}: newest frame is {age_ms:.0f} ms old (max_age_ms={max_age_ms}); "
                                f"the device has stopped delivering samples")
+        if self._raw is not None:
+            self._raw.delivered(info.frame, "read_latest")
         return frame
 
     @property

@@ -15,7 +15,8 @@ what is allowed:
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import draccus
@@ -30,6 +31,7 @@ SPECTROGRAM_FIELDS = ("n_fft", "f_min", "f_max", "db_min", "db_max", "window", "
 DEFAULT_DB_WINDOW = (-110.0, -40.0)
 MAX_FPS = 240
 MAX_WARMUP_S = 600.0
+MAX_DECIMATE = 64
 
 
 @CameraConfig.register_subclass("spectrobot")
@@ -37,8 +39,12 @@ MAX_WARMUP_S = 600.0
 class SpectrobotCameraConfig(CameraConfig):
     # where the samples come from (README: Sources); the default is the simulated sensor
     source: SourceConfig = field(default_factory=SimulatedSourceConfig)
+    # up to three channels of the source in the image's R, G, B planes (default: source.channel, grey)
+    channels: list[int | str] | None = None
+    # anti-aliased decimation before the spectrogram: the image is made at source.sample_rate / decimate
+    decimate: int = 1
     # the spectrogram (README: The spectrogram)
-    n_fft: int = 512  # FFT length, a power of two; hop n_fft/2 (50 % overlap)
+    n_fft: int = 512  # FFT length, a power of two; hop n_fft/2 (50 percent overlap)
     f_min: float = 0.0  # Hz, bottom of the band shown
     f_max: float | None = None  # Hz, top of the band; None: the sensor preset's band top, else Nyquist
     db_min: float | None = None  # dB re 1 unit^2/Hz mapped to pixel 0; None: the sensor preset's, else -110
@@ -54,6 +60,7 @@ class SpectrobotCameraConfig(CameraConfig):
     sensitivity: float | None = None  # V per unit; applied only to sources that deliver volts
     unit: str | None = None  # the physical unit after the sensitivity conversion
     # the camera
+    raw_dir: Path | None = None  # keep every received sample, frame and delivery here (README: raw sidecar)
     warmup_s: float = 0.0  # extra time connect() waits after the first full frame
     blank: bool = False  # ablation: connect and stream as usual, but every frame is a constant image
     blank_level: int = 0  # the blank image's grey level, 0..255
@@ -65,6 +72,13 @@ class SpectrobotCameraConfig(CameraConfig):
                             f"{{type: teensy, port: /dev/ttyACM0}}; types: {', '.join(sorted(source_names()))}")
         else:
             problems += self._apply_sensor_preset()
+        problems += self._channel_problems()
+        if (msg := number_problem("decimate", self.decimate, 1, MAX_DECIMATE, integer=True)) is not None:
+            problems.append(msg)
+        if self.raw_dir is not None and not isinstance(self.raw_dir, str | Path):
+            problems.append(f"raw_dir={self.raw_dir!r} is invalid: give a folder path")
+        elif self.raw_dir is not None:
+            self.raw_dir = Path(self.raw_dir)
         if (msg := number_problem("fps", self.fps, 1, MAX_FPS, integer=True)) is not None:
             problems.append(msg + " frames per second")
         if (msg := number_problem("warmup_s", self.warmup_s, 0, MAX_WARMUP_S, unit="s")) is not None:
@@ -77,8 +91,36 @@ class SpectrobotCameraConfig(CameraConfig):
 
     @property
     def sample_rate(self) -> float:
-        """The source's rate (S/s), which the spectrogram's frequency axis is built on."""
+        """The source's rate (S/s), as the device delivers it."""
         return float(self.source.sample_rate)
+
+    @property
+    def spectrogram_rate(self) -> float:
+        """The rate the spectrogram sees (S/s): the source's, divided by `decimate`."""
+        decimate = self.decimate if isinstance(self.decimate, int) and self.decimate >= 1 else 1
+        return float(self.source.sample_rate) / decimate
+
+    @property
+    def channel_list(self) -> list[int | str]:
+        """The source channels the image shows, in plane order."""
+        return list(self.channels) if self.channels else [self.source.channel]
+
+    def _channel_problems(self) -> list[str]:
+        if self.channels is None:
+            return []
+        if not isinstance(self.channels, list | tuple) or not 1 <= len(self.channels) <= 3:
+            return [f"channels={self.channels!r} is invalid: give one to three of the source's channels, e.g. "
+                    "[0, 1, 2] (R, G, B)"]
+        if len(set(map(str, self.channels))) != len(self.channels):
+            return [f"channels={list(self.channels)!r} is invalid: each channel may appear once"]
+        problems = []
+        for channel in self.channels:
+            try:
+                replace(self.source, channel=channel)  # the source type's own channel check
+            except ValueError as exc:
+                problems.append(str(exc).removeprefix("Invalid spectrobot camera config: ")
+                                .replace("source.channel=", "channels: "))
+        return problems
 
     def _apply_sensor_preset(self) -> list[str]:
         """Fill the preset fields left at None: from the `sensor` preset (its chain picked by the source),
@@ -92,7 +134,7 @@ class SpectrobotCameraConfig(CameraConfig):
                 problems.append(str(exc))
             else:
                 chain = preset.chain(self.source.chain)
-                nyquist = self.source.sample_rate / 2.0
+                nyquist = self.spectrogram_rate / 2.0
                 defaults = {"db_min": chain.db_min, "db_max": chain.db_max, "unit": preset.unit,
                             "sensitivity": preset.sensitivity, "f_max": min(chain.f_max, nyquist)}
         for name, value in defaults.items():
@@ -116,7 +158,7 @@ class SpectrobotCameraConfig(CameraConfig):
 
     def _spectrogram_values(self) -> dict[str, Any]:
         values = {name: getattr(self, name) for name in SPECTROGRAM_FIELDS}
-        values["sample_rate"] = self.source.sample_rate
+        values["sample_rate"] = self.spectrogram_rate
         return values
 
     def spectrogram_settings(self) -> SpectrogramSettings:
@@ -154,11 +196,11 @@ def config_error_message(exc: BaseException) -> str:
     own check refused a value, that message (draccus wraps it in a ParsingError)."""
     chain: BaseException | None = exc
     while chain is not None:
+        if "are not valid for SpectrobotCameraConfig" in str(chain).splitlines()[0]:
+            return (f"{str(chain).splitlines()[0]}: the acquisition settings (sample_rate, channel, port, "
+                    "connection, ...) belong to the source, e.g. source: {type: simulated, sample_rate: 200000}")
         if isinstance(chain, draccus.utils.DecodingError):
             return str(chain).splitlines()[0].replace('"<class ', "").strip()
-        if "are not valid for SpectrobotCameraConfig" in str(chain):
-            return (f"{chain}: the acquisition settings (sample_rate, channel, port, connection, ...) belong to "
-                    "the source, e.g. source: {type: simulated, sample_rate: 200000}")
         if not isinstance(chain, draccus.utils.ParsingError):
             return str(chain)
         chain = chain.__cause__ or chain.__context__

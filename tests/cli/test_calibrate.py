@@ -4,11 +4,9 @@ from __future__ import annotations
 
 import json
 
-import cv2
 import numpy as np
 
-from spectrobot_lerobot.cli import plot
-from spectrobot_lerobot.cli.calibrate import HIST, PLOT_H, PLOT_W, hist_x, main
+from spectrobot_lerobot.cli.calibrate import main
 from spectrobot_lerobot.sources.simulated import NOISE_DENSITY, RESONANCES_HZ
 
 from .conftest import run_main
@@ -18,8 +16,8 @@ FLOOR_DB = 10 * np.log10(NOISE_DENSITY)  # -100 dB re 1 g^2/Hz
 
 def test_calibrate_finds_the_floor_and_the_impacts_and_suggests_a_window_that_holds_them(tmp_path, capsys):
     out = tmp_path / "cal" / "calibration.png"
-    code = run_main(main, ["--seconds", "6", "--paced", "false", "--out", str(out), "--clip", "0.0001",
-                           "--floor-clip", "0.01"])
+    code = run_main(main, ["--seconds=6", "--camera.source.paced=false", f"--out={out}", "--clip=0.0001",
+                           "--floor_clip=0.01"])
     assert code == 0
     printed = capsys.readouterr().out
     result = json.loads(out.with_suffix(".json").read_text())
@@ -37,16 +35,25 @@ def test_calibrate_finds_the_floor_and_the_impacts_and_suggests_a_window_that_ho
     assert s["db_min"] < FLOOR_DB - 5 and s["db_max"] > max(b["peak_db"] for b in ringing) - 10
     assert s["clipped"]["above"] <= 1e-4 and s["clipped"]["below"] <= 0.01
     assert result["camera"]["db_min"] == s["db_min"] and f"db_max: {s['db_max']:g}" in printed
+    from PIL import Image
 
-    img = cv2.imread(str(out))
-    assert img.shape == (PLOT_H, PLOT_W, 3)
-    lo, hi = result["plot_db_range"]
-    for db in (s["db_min"], s["db_max"]):  # the suggested window's lines are drawn where they belong
-        column = img[HIST[1] + 5:HIST[3] - 5, hist_x(db, lo, hi)]
-        assert (column == plot.ACCENT).all(axis=1).mean() > 0.9
+    assert Image.open(out).size == (800, 600)
+
+
+def test_the_levels_are_what_the_camera_quantises():
+    from spectrobot_lerobot.cli.calibrate import pixel_levels
+    from spectrobot_lerobot.dsp import SpectrogramSettings, render_spectrogram
+
+    s = SpectrogramSettings(width=32)
+    x = np.random.default_rng(1).standard_normal(s.history) * 1e-4
+    levels = pixel_levels(x, s)  # (columns, rows), lowest frequency first
+    pixels = np.clip(np.rint((levels - s.db_min) / (s.db_max - s.db_min) * 255), 0, 255)
+    image = render_spectrogram(x, s.sample_rate, width=32)[:, :, 0]
+    assert np.abs(pixels.T[::-1] - image).max() <= 1  # float64 here, float32 in the camera
 
 
 def test_calibrate_refuses_bad_settings_with_the_configs_message(tmp_path, capsys):
-    assert run_main(main, ["--n_fft", "100", "--out", str(tmp_path / "x.png")]) == 2
+    assert run_main(main, ["--camera.n_fft=100", f"--out={tmp_path / 'x.png'}"]) == 2
     assert "n_fft=100 is invalid" in capsys.readouterr().err
-    assert run_main(main, ["--clip", "0.7"]) == 2
+    assert run_main(main, ["--clip=0.7"]) == 2
+    assert "clip=0.7 is invalid" in capsys.readouterr().err

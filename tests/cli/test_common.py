@@ -1,8 +1,8 @@
-"""Camera settings on the command line and the snippets the tools print."""
+"""The tools parse their settings with draccus like LeRobot's scripts; the snippets they print paste back."""
 
 from __future__ import annotations
 
-import argparse
+import shlex
 from dataclasses import dataclass, field
 
 import draccus
@@ -11,52 +11,68 @@ import yaml
 from lerobot.cameras.configs import CameraConfig
 
 from spectrobot_lerobot import SpectrobotCameraConfig
-from spectrobot_lerobot.cli.common import CliError, add_camera_arguments, cameras_snippet, config_from_args, yaml_flow
+from spectrobot_lerobot.cli.common import CliError, cameras_snippet, config_mapping, flow, parse_config
+from spectrobot_lerobot.cli.view import ViewConfig
+from spectrobot_lerobot.sources import OpenDAQSourceConfig, TeensySourceConfig
 
 
-def parse(*argv: str) -> SpectrobotCameraConfig:
-    parser = argparse.ArgumentParser()
-    add_camera_arguments(parser)
-    return config_from_args(parser.parse_args(list(argv)))
-
-
-def test_flat_fields_and_a_camera_mapping_build_the_config():
-    cfg = parse("--camera", "{type: spectrobot, n_fft: 64, channel: 3, sensor: pzt_disk}", "--channel", "2",
-                "--db-max", "-30", "--paced", "false", "--sample_rate", "2e4")
-    assert (cfg.n_fft, cfg.channel, cfg.db_max, cfg.paced, cfg.sample_rate) == (64, 2, -30.0, False, 20_000.0)
-    assert cfg.db_min == -125.0  # from the preset: flat fields override only what they name
-    assert parse().spectrogram_settings() == SpectrobotCameraConfig().spectrogram_settings()
-    assert parse("--f_max", "none").f_max is None and parse("--channel", "ch3").channel == "ch3"
+def test_dotted_flags_and_one_mapping_build_the_same_camera():
+    a = parse_config(ViewConfig, ["--camera.source.type=teensy", "--camera.source.port=/dev/ttyACM0",
+                                  "--camera.source.channel=2", "--camera.n_fft=64", "--camera.sensor=pzt_disk"])
+    b = parse_config(ViewConfig, ["--camera={source: {type: teensy, port: /dev/ttyACM0, channel: 2}, n_fft: 64, "
+                                  "sensor: pzt_disk}"])
+    assert a.camera == b.camera and isinstance(a.camera.source, TeensySourceConfig)
+    assert a.camera.db_min == -115.0  # the preset's teensy chain
+    assert parse_config(ViewConfig, []).camera == SpectrobotCameraConfig()
 
 
 @pytest.mark.parametrize(("argv", "words"), [
-    (["--n_fft", "100"], ["n_fft=100", "power of two"]),
-    (["--n_fft", "64.5"], ["n_fft='64.5'", "whole number"]),
-    (["--paced", "maybe"], ["paced='maybe'", "true or false"]),
-    (["--camera", "{type: opencv}"], ["type='opencv'"]),
-    (["--camera", "{nfft: 64}"], ["nfft", "did you mean n_fft"]),
-    (["--sensor", "geophone"], ["sensor='geophone'", "pzt_disk"]),
+    (["--camera.n_fft=100"], ["n_fft=100", "power of two"]),
+    (["--camera.n_fft=64.5"], ["n_fft", "64.5"]),
+    (["--camera.source.type=teensy"], ["source.port=''", "/dev/ttyACM0"]),
+    (["--camera.source.paced=maybe"], ["paced", "maybe"]),
+    (["--camera.sensor=geophone"], ["sensor='geophone'", "pzt_disk"]),
+    (["--camera={sample_rate: 200000}"], ["sample_rate", "belong to the source"]),
+    (["--colormap=nope"], ["colormap='nope'", "viridis"]),
 ])
 def test_errors_are_the_configs_own_words(argv, words):
     with pytest.raises(CliError) as err:
-        parse(*argv)
+        parse_config(ViewConfig, argv)
     for w in words:
         assert w in str(err.value)
 
 
-def test_snippets_parse_back_with_yaml_and_with_lerobots_draccus():
-    config = {"type": "spectrobot", "source": "opendaq", "connection": "daq.nd://192.168.1.20", "channel": "AI0",
-              "sample_rate": 20000.0, "channel_properties": {"Range": "10 V"}, "port": "/dev/ttyACM0"}
-    assert yaml.safe_load(yaml_flow(config)) == config
-    snippet = cameras_snippet(config)
-    assert snippet.startswith('--robot.cameras="{tactile: {type: spectrobot, source: opendaq, connection: '
-                              "'daq.nd://192.168.1.20'")
+def test_an_unknown_source_type_is_refused_by_the_parser_listing_the_types(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        parse_config(ViewConfig, ["--camera.source.type=webcam"])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert "'webcam'" in err and "'teensy'" in err and "'opendaq'" in err
+
+
+def test_help_shows_every_field_with_its_default_and_meaning(capsys):
+    with pytest.raises(SystemExit):
+        parse_config(ViewConfig, ["--help"])
+    out = " ".join(capsys.readouterr().out.split())  # help lines wrap anywhere
+    for text in ("--camera.n_fft int", "FFT length, a power of two", "(default: 512)", "--camera.source.type",
+                 "--seconds", "gray is exactly what the policy gets"):
+        assert text in out, text
+
+
+def test_snippets_and_mappings_parse_back_with_lerobots_draccus():
+    camera = SpectrobotCameraConfig(source=OpenDAQSourceConfig(connection="daq.nd://192.168.1.20", channel="AI0",
+                                                               channel_properties={"Range": "10 V"}), n_fft=1024)
+    mapping = config_mapping(camera)
+    assert mapping == {"type": "spectrobot", "source": {"type": "opendaq", "connection": "daq.nd://192.168.1.20",
+                                                        "channel": "AI0", "channel_properties": {"Range": "10 V"}},
+                       "n_fft": 1024}
+    assert yaml.safe_load(flow(mapping)) == mapping
+    (arg,) = shlex.split(cameras_snippet(mapping))  # as the shell hands it to lerobot-record
 
     @dataclass
     class Robot:
         cameras: dict[str, CameraConfig] = field(default_factory=dict)
 
-    robot = draccus.parse(Robot, args=["--cameras=" + yaml_flow({"tactile": {**config, "source": "simulated",
-                                                                           "channel": 1}})])
-    cam = robot.cameras["tactile"]
-    assert isinstance(cam, SpectrobotCameraConfig) and cam.channel == 1 and cam.channel_properties == {"Range": "10 V"}
+    robot = draccus.parse(Robot, args=[arg.replace("--robot.", "--")])
+    assert robot.cameras["tactile"] == camera
+    assert config_mapping(SpectrobotCameraConfig()) == {"type": "spectrobot"}

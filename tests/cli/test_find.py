@@ -8,36 +8,40 @@ import shlex
 
 import yaml
 
-from spectrobot_lerobot import SpectrobotCameraConfig
-from spectrobot_lerobot.cli.find import main
+from spectrobot_lerobot.cli.find import is_simulator, main
+from spectrobot_lerobot.config import camera_config
 
 from .conftest import run_main, run_script
 
 
-def _config(snippet: str) -> SpectrobotCameraConfig:
+def _config(snippet: str):
     (arg,) = shlex.split(snippet)  # as the shell would hand it to lerobot-record
     key, _, value = arg.partition("=")
     assert key == "--robot.cameras"
     (camera,) = yaml.safe_load(value).values()
-    assert camera.pop("type") == "spectrobot"
-    return SpectrobotCameraConfig(**camera)
+    return camera_config(camera)
 
 
 def test_find_lists_the_eight_simulated_channels_with_pasteable_snippets(capsys):
-    # --source: discovery of the other backends may touch the network (openDAQ mDNS)
-    text = run_script("spectrobot-find", "--source", "simulated")
+    # --types: discovery of the other backends may touch the network (openDAQ mDNS)
+    text = run_script("spectrobot-find", "--types=[simulated]")
     assert text.returncode == 0, text.stderr
     snippets = re.findall(r"^\s+(--robot\.cameras=.*)$", text.stdout, flags=re.M)
-    assert len(snippets) == 8 and "simulated: 8 found" in text.stdout
-    assert [_config(s).channel for s in snippets] == list(range(8))
+    assert len(snippets) == 8 and "simulated: 8 found (8 simulated)" in text.stdout
+    assert "simulators:" in text.stdout and "devices:" not in text.stdout
+    assert [_config(s).source.channel for s in snippets] == list(range(8))
 
-    assert run_main(main, ["--source", "simulated", "--json"]) == 0
+    assert run_main(main, ["--types=[simulated]", "--json=true"]) == 0
     found = json.loads(capsys.readouterr().out)
-    assert found["status"] == {"simulated": "8 found"}
+    assert found["status"] == {"simulated": "8 found (8 simulated)"}
     assert [e["snippet"] for e in found["sources"]] == snippets
 
 
-def test_an_unknown_source_is_a_usage_error_listing_the_allowed(capsys):
-    assert run_main(main, ["--source", "webcam"]) == 2
+def test_openDAQ_reference_devices_count_as_simulators():
+    assert is_simulator({"connection": "daqref://device0"}) and not is_simulator({"connection": "daq.nd://10.0.0.2"})
+
+
+def test_an_unknown_source_type_is_a_usage_error_listing_the_allowed(capsys):
+    assert run_main(main, ["--types=[webcam]"]) == 2
     err = capsys.readouterr().err
-    assert "--source 'webcam' is invalid" in err and "simulated" in err and "opendaq" in err
+    assert "types=['webcam'] is invalid" in err and "simulated" in err and "opendaq" in err

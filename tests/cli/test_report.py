@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import json
 
-import cv2
 import pytest
+from PIL import Image
 from scipy.stats import binomtest
 
-from spectrobot_lerobot.cli.report import BAR_BASE, BAR_COLOR, BAR_TOP, main
+from spectrobot_lerobot.cli.report import main
 from spectrobot_lerobot.episodes import CONTENT_CLASSES, EPISODES_FILENAME, read_episodes, write_episode
 
 from .conftest import run_main, run_script
@@ -67,18 +67,15 @@ def test_report_matches_scipy_counts_grasp_failures_and_draws_the_bars(tmp_path)
         expected = [[plan.get((t, ch), 0) for ch in CONTENT_CLASSES] for t in CONTENT_CLASSES]
         assert c["confusion"]["counts"] == expected  # delivered episodes only
         assert c["delivered"] == n - c["grasp_failures"]
-        assert f"{100 * k / n:5.1f}%" in result.stdout
+        assert f"{100 * k / n:5.1f} %" in result.stdout  # exact percentages: 75.0 %, not 75 %
     assert conds["dragonfly"]["per_class"]["7_nuts"]["successes"] == 12
+    assert "7 metallic nuts     12/20   60.0 %" in result.stdout  # per-class rates, full class names
     assert all(check["agrees"] for check in report["eval_info_checks"]) and not report["warnings"]
 
-    img = cv2.imread(str(tmp_path / "out" / "report.png"))
-    assert img is not None and img.shape[1] >= 720
+    assert Image.open(tmp_path / "out" / "report.png").size[0] >= 700
     bars = {b["condition"]: b for b in report["plot"]["bars"]}
-    assert bars["blank"]["top"] == bars["blank"]["base"] == BAR_BASE  # 0 successes: no bar
-    bar = bars["dragonfly"]
-    assert bar["base"] - bar["top"] == round(conds["dragonfly"]["success_rate"] * (BAR_BASE - BAR_TOP))
-    inside = img[bar["top"] + 2:bar["base"] - 1, bar["x"] - bar["half_width"] + 2]
-    assert (inside == BAR_COLOR).all()
+    assert bars["blank"]["rate"] == 0.0 and bars["dragonfly"]["rate"] == conds["dragonfly"]["success_rate"]
+    assert bars["dragonfly"]["ci"] == [conds["dragonfly"]["ci_low"], conds["dragonfly"]["ci_high"]]
 
 
 def test_a_disagreeing_eval_info_is_reported_episode_by_episode(tmp_path, capsys):

@@ -1,40 +1,43 @@
-"""spectrobot-view, headless: a PNG with the camera frame and labelled axes, or an mp4 of N seconds."""
+"""spectrobot-view: a PNG whose spectrogram is the camera frame, an H.264 mp4 of N seconds, a live window."""
 
 from __future__ import annotations
 
-import cv2
+import os
+import shutil
+import subprocess
+import time
+
 import numpy as np
 import pytest
 
-from spectrobot_lerobot import SpectrobotCameraConfig
-from spectrobot_lerobot.cli import view
-from spectrobot_lerobot.cli.view import LEFT, TOP, compose, frequency_ticks, frequency_to_row, main, view_size
+from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig
+from spectrobot_lerobot.cli import figures, view
+from spectrobot_lerobot.cli.view import ViewConfig, main
 
-from .conftest import run_main
-
-
-@pytest.mark.parametrize("settings", [{}, {"n_fft": 64, "f_min": 2_000, "f_max": 6_000}])
-def test_the_frequency_axis_puts_the_bands_top_bin_in_row_0_and_its_lowest_in_the_last_row(settings):
-    s = SpectrobotCameraConfig(**settings).spectrogram_settings()
-    bins = s.frequencies[s.band]
-    half = s.height / len(bins) / 2  # a bin's centre lies half a bin's rows inside its span
-    assert frequency_to_row(s, bins[-1]) == pytest.approx(half)
-    assert frequency_to_row(s, bins[0]) == pytest.approx(s.height - half)
-    ticks = frequency_ticks(s)
-    assert len(ticks) >= 4 and [f for f, _ in ticks] == sorted(f for f, _ in ticks)
-    assert all(np.diff([row for _, row in ticks]) < 0)  # higher frequency, higher up
+from .conftest import run_main, run_script
 
 
-def test_compose_shows_the_frame_itself_and_labels_every_tick():
-    cfg = SpectrobotCameraConfig()
-    frame = np.random.default_rng(0).integers(0, 256, (224, 224, 3), dtype=np.uint8)
-    img = compose(frame, cfg, "g", scale=2)
-    assert img.shape[1::-1] == view_size(cfg.spectrogram_settings(), 2)
-    np.testing.assert_array_equal(img[TOP:TOP + 448:2, LEFT:LEFT + 448:2], frame)
-    for _, row in frequency_ticks(cfg.spectrogram_settings()):
-        y = round(TOP + row * 2)
-        label = img[max(0, y - 6):y + 7, 5:LEFT - 10]
-        assert (label > 150).any(), f"no tick label next to row {y}"
+def test_the_figure_shows_the_frame_itself_on_axes_in_hz_and_seconds():
+    cam = SpectrobotCamera(SpectrobotCameraConfig(n_fft=256))
+    frame = np.repeat(np.random.default_rng(0).integers(0, 256, (224, 224, 1), dtype=np.uint8), 3, axis=2)
+    cam.unit = "g"
+    fig = figures.figure(7.5, 4.8, 110)
+    view.draw(fig, frame, cam, ViewConfig())
+    ax = fig.axes[0]
+    left, right, bottom, top = ax.get_images()[0].get_extent()
+    assert (left, right) == (pytest.approx(-224 * 128 / 20_000), 0.0)
+    assert bottom < 0 < 10_000 < top  # the band's bins, half a bin beyond each end
+    assert ax.get_ylabel() == "frequency (Hz)" and "time" in ax.get_xlabel()
+    bar = fig.axes[1]
+    ticks = [t for t in bar.get_yticks() if -110 <= t <= -40]
+    assert ticks == [-110, -100, -90, -80, -70, -60, -50, -40]  # a dB colorbar ticked every 10 dB
+    pixels = figures.rgb(fig)
+    x0, y0, x1, y1 = ax.get_window_extent().extents
+    h = pixels.shape[0]
+    for r, c in [(2, 2), (10, 200), (111, 50), (221, 221), (150, 17)]:  # frame pixel centres (spines aside)
+        x = int(x0 + (c + 0.5) / 224 * (x1 - x0))
+        y = int(h - (y1 - (r + 0.5) / 224 * (y1 - y0)))
+        assert abs(int(pixels[y, x, 0]) - int(frame[r, c, 0])) <= 1, (r, c)
 
 
 def test_view_writes_a_png_without_a_display(tmp_path, monkeypatch, capsys):
@@ -42,32 +45,46 @@ def test_view_writes_a_png_without_a_display(tmp_path, monkeypatch, capsys):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     monkeypatch.chdir(tmp_path)
     assert not view.has_display()
-    assert run_main(main, ["--n_fft", "64", "--channel", "2", "--scale", "1"]) == 0
-    img = cv2.imread(str(tmp_path / "spectrobot-view.png"))
-    cfg = SpectrobotCameraConfig(n_fft=64)
-    assert img.shape[1::-1] == view_size(cfg.spectrogram_settings(), 1)
-    spectrogram = img[TOP:TOP + 224, LEFT:LEFT + 224]
-    assert spectrogram.max(axis=0).min() > 0  # the history was full: no black column
+    assert run_main(main, ["--camera.n_fft=64", "--camera.source.channel=2"]) == 0
+    from PIL import Image
+
+    img = np.asarray(Image.open(tmp_path / "spectrobot-view.png"))
+    assert img.shape[:2] == (round(4.8 * 110), round(7.5 * 110))
     assert "spectrobot-view.png" in capsys.readouterr().out
 
 
-def test_view_records_an_mp4_of_n_seconds(tmp_path):
+def test_view_records_a_browser_playable_h264_mp4_of_n_seconds(tmp_path):
+    import av
+
     out = tmp_path / "view.mp4"
-    assert run_main(main, ["--n_fft", "64", "--seconds", "0.5", "--out", str(out), "--scale", "1"]) == 0
-    video = cv2.VideoCapture(str(out))
-    try:
-        frames = []
-        while True:
-            ok, frame = video.read()
-            if not ok:
-                break
-            frames.append(frame)
-    finally:
-        video.release()
-    assert len(frames) == 15  # 0.5 s at 30 fps
-    assert frames[0].shape[1::-1] == view_size(SpectrobotCameraConfig(n_fft=64).spectrogram_settings(), 1)
+    assert run_main(main, ["--camera.n_fft=64", "--seconds=0.5", f"--out={out}", "--dpi=60"]) == 0
+    with av.open(str(out)) as container:
+        stream = container.streams.video[0]
+        assert (stream.codec_context.name, stream.pix_fmt) == ("h264", "yuv420p")
+        assert sum(1 for _ in container.decode(stream)) == 15  # 0.5 s at 30 fps
 
 
 def test_view_rejects_an_unknown_output_type(tmp_path, capsys):
-    assert run_main(main, ["--out", str(tmp_path / "x.gif")]) == 2
-    assert "--out" in capsys.readouterr().err
+    assert run_main(main, [f"--out={tmp_path / 'x.gif'}"]) == 2
+    assert "out=" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(shutil.which("Xvfb") is None, reason="Xvfb is not installed (.ci/run installs Debian's xvfb)")
+def test_the_live_window_runs_on_a_real_x_server(tmp_path):
+    display = f":{90 + os.getpid() % 9}"
+    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "1280x1024x24", "-nolisten", "tcp"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(1.0)
+        os.environ["DISPLAY"] = display
+        try:
+            result = run_script("spectrobot-view", "--seconds=3", "--camera.width=64", cwd=tmp_path)
+        finally:
+            del os.environ["DISPLAY"]
+        assert result.returncode == 0, result.stderr[-2000:]
+        shown = int(result.stdout.split("showed ")[1].split()[0])
+        assert shown >= 5 and "in a window" in result.stdout  # frames drawn in a Tk window on the X server
+        assert not list(tmp_path.iterdir())  # nothing written instead
+    finally:
+        xvfb.terminate()
+        xvfb.wait(5)

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from spectrobot_lerobot.camera import SpectrobotCamera
-from spectrobot_lerobot.config import SpectrobotCameraConfig
+from spectrobot_lerobot.config import SpectrobotCameraConfig, camera_config
 from spectrobot_lerobot.dsp import render_spectrogram
 from spectrobot_lerobot.errors import StreamFormatError
+from spectrobot_lerobot.sources import OpenDAQSourceConfig
 from spectrobot_lerobot.sources.base import acquire_source, open_sources, release_source
 from spectrobot_lerobot.sources.opendaq import OpenDAQSource
 
@@ -19,9 +20,21 @@ WINDOW = {"n_fft": 512, "db_min": -70.0, "db_max": 40.0}
 COLUMNS = 8  # newest columns averaged when locating the sine
 
 
-def camera(server, channel: str, rate: float, **extra) -> SpectrobotCamera:
-    return SpectrobotCamera(SpectrobotCameraConfig(source="opendaq", connection=server.connection, channel=channel,
-                                                   sample_rate=rate, **WINDOW, **extra))
+def camera(server, channel: str, rate: float, **source) -> SpectrobotCamera:
+    return SpectrobotCamera(SpectrobotCameraConfig(
+        source=OpenDAQSourceConfig(connection=server.connection, channel=channel, sample_rate=rate, **source),
+        **WINDOW))
+
+
+def open_channel(server, channel: str = "PySine", rate: float = 20_000.0, **source):
+    """(source, subscription) on one signal, straight from the shared registry, as a camera opens it."""
+    config = OpenDAQSourceConfig(connection=server.connection, channel=channel, sample_rate=rate, **source)
+    opened = acquire_source(config.spec(), OpenDAQSource)
+    try:
+        return opened, opened.subscribe(config.channel, config.channel_options())
+    except BaseException:
+        release_source(opened)
+        raise
 
 
 def newest_profile(image: np.ndarray) -> np.ndarray:
@@ -76,12 +89,8 @@ def test_ten_times_the_amplitude_is_twenty_db_brighter(server_20k):
         quiet.disconnect()
         loud.disconnect()
         # put the reference channel back for the other tests of this module
-        source = acquire_source(OpenDAQSource.spec_for({"connection": server_20k.connection,
-                                                        "sample_rate": 20_000.0})[0])
-        try:
-            source.subscribe("AI0", {"channel_properties": {"Frequency": 2000.0}})
-        finally:
-            release_source(source)
+        source, _ = open_channel(server_20k, "AI0", channel_properties={"Frequency": 2000.0})
+        release_source(source)
     assert abs(int(np.argmax(a)) - int(np.argmax(b))) <= 1
     assert abs((a.max() - b.max()) - 20 * 255 / 110) <= 3.0
 
@@ -103,11 +112,8 @@ def test_two_cameras_on_one_device_share_one_connection(server_20k):
 
 
 def test_indices_follow_the_ticks_and_a_gap_is_counted(fresh_server):
-    spec, channel, options = OpenDAQSource.spec_for({"connection": fresh_server.connection, "channel": "PySine",
-                                                     "sample_rate": 20_000.0})
-    source = acquire_source(spec)
+    source, sub = open_channel(fresh_server)
     try:
-        sub = source.subscribe(channel, options)
         blocks = collect(sub, 0.3)
         assert contiguous(blocks)
         fresh_server.command("gap 1234")
@@ -138,11 +144,8 @@ def test_the_gap_is_drawn_black_and_counted_by_the_camera(fresh_server):
 
 
 def test_a_rate_change_mid_stream_is_an_error_not_a_mixed_image(fresh_server):
-    spec, channel, options = OpenDAQSource.spec_for({"connection": fresh_server.connection, "channel": "PySine",
-                                                     "sample_rate": 20_000.0})
-    source = acquire_source(spec)
+    source, sub = open_channel(fresh_server)
     try:
-        sub = source.subscribe(channel, options)
         collect(sub, 0.2)
         fresh_server.command("rate 40000")
         with pytest.raises(StreamFormatError, match="40000 S/s"):
@@ -157,11 +160,8 @@ def test_a_rate_change_mid_stream_is_an_error_not_a_mixed_image(fresh_server):
 
 
 def test_a_unit_change_is_noticed(fresh_server):
-    spec, channel, options = OpenDAQSource.spec_for({"connection": fresh_server.connection, "channel": "PySine",
-                                                     "sample_rate": 20_000.0})
-    source = acquire_source(spec)
+    source, _ = open_channel(fresh_server)
     try:
-        source.subscribe(channel, options)
         fresh_server.command("unit g")
         deadline = time.monotonic() + 2.0
         while source._channels[next(iter(source._channels))].unit != "g" and time.monotonic() < deadline:
@@ -177,9 +177,9 @@ def test_find_lists_the_servers_signals_with_ready_configs(server_20k):
     by_channel = {f["channel"]: f for f in found if f["connection"] == connection}
     assert {"PySine", "AI0", "AI1"} <= set(by_channel)
     config = by_channel["PySine"]["config"]
-    assert config == {"type": "spectrobot", "source": "opendaq", "connection": connection, "channel": "PySine",
-                      "sample_rate": 20_000.0}
-    SpectrobotCameraConfig(**{k: v for k, v in config.items() if k != "type"})
+    assert config == {"type": "spectrobot", "source": {"type": "opendaq", "connection": connection,
+                                                       "channel": "PySine", "sample_rate": 20_000.0}}
+    assert camera_config(config).source == OpenDAQSourceConfig(connection=connection, channel="PySine")
 
 
 # ---- helpers ------------------------------------------------------------------------------------

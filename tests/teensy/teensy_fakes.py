@@ -1,20 +1,42 @@
-"""Test helpers for the Teensy backend: the fake device on a real pty, and its sample pattern."""
+"""Test helpers for the Teensy backend: the fake device (built from the firmware's portable C) on a real
+pty, its sample pattern, and checks of what a subscription received. Used by tests/teensy and by the
+fault matrix (tests/faults/test_faults_teensy.py)."""
 
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
+import time
 import tty
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+
+from spectrobot_lerobot.sources import SampleBlock, Subscription
+from spectrobot_lerobot.sources import teensy_protocol as tp
 
 FIRMWARE = Path(__file__).resolve().parents[2] / "firmware" / "teensy41_ads8688"
 C_SOURCES = [FIRMWARE / "spectrobot_frame.c"]
 C_FLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror"]
 TEST_RING_SLOTS = 16  # a small device ring, so that a short stall overflows it
+
+
+def compiler() -> str | None:
+    return os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+
+
+def build(out: Path, cc: str) -> dict[str, Path]:
+    """The fake device and a shared library of spectrobot_frame.c, both warning-free."""
+    fake, lib = out / "fake_device", out / "libspectrobot_frame.so"
+    flags = [*C_FLAGS, f"-DSB_RING_SLOTS={TEST_RING_SLOTS}"]
+    subprocess.run([cc, *flags, "-o", str(fake), str(FIRMWARE / "host" / "fake_device.c"), *map(str, C_SOURCES)],
+                   check=True)
+    subprocess.run([cc, *flags, "-shared", "-fPIC", "-o", str(lib), *map(str, C_SOURCES)], check=True)
+    return {"fake_device": fake, "lib": lib}
 
 
 def expected_codes(channel: int, scans: np.ndarray) -> np.ndarray:
@@ -30,7 +52,7 @@ class FakeDevice:
     port: str
     proc: subprocess.Popen | None = None
     slave_fd: int | None = None
-    summaries: list[dict[str, int]] = field(default_factory=list)
+    summaries: list[dict[str, Any]] = field(default_factory=list)
 
     def plug(self, *args: str) -> FakeDevice:
         master, slave = os.openpty()
@@ -44,14 +66,17 @@ class FakeDevice:
         self.slave_fd = slave  # ours keeps writes from failing before the host opens the port
         return self
 
-    def unplug(self, timeout: float = 5.0) -> dict[str, int]:
-        """Stops the device (SIGTERM; it closes its end) and returns its counters."""
-        summary: dict[str, int] = {}
+    def unplug(self, timeout: float = 5.0) -> dict[str, Any]:
+        """Stops the device (SIGTERM; it closes its end) and returns its counters (fake_device.c's summary:
+        totals over the host's streams, and stream_ends, the list of their end indices)."""
+        summary: dict[str, Any] = {}
         if self.proc is not None:
             if self.proc.poll() is None:
+                self.proc.send_signal(signal.SIGCONT)  # a frozen (SIGSTOP) device must run to see SIGTERM
                 self.proc.send_signal(signal.SIGTERM)
             out, err = self.proc.communicate(timeout=timeout)
-            summary = {k: int(v) for k, v in (item.split("=") for item in out.split())}
+            for key, value in (item.split("=") for item in out.split()):
+                summary[key] = [int(v) for v in value.split(",") if v] if key == "stream_ends" else int(value)
             self.summaries.append(summary)
             self.proc = None
         if self.slave_fd is not None:
@@ -62,3 +87,27 @@ class FakeDevice:
     def wait_exit(self, timeout: float = 10.0) -> None:
         assert self.proc is not None
         self.proc.wait(timeout=timeout)
+
+
+def collect(sub: Subscription, until_index: int, timeout: float = 10.0) -> list[SampleBlock]:
+    """Blocks until one ends at or past `until_index`."""
+    blocks: list[SampleBlock] = []
+    deadline = time.monotonic() + timeout
+    while not blocks or blocks[-1].end_index < until_index:
+        assert time.monotonic() < deadline, f"no sample {until_index} within {timeout} s"
+        blocks += sub.read(timeout=0.1)
+    return blocks
+
+
+def indices(blocks: list[SampleBlock]) -> np.ndarray:
+    return np.concatenate([np.arange(b.first_index, b.end_index) for b in blocks])
+
+
+def values(blocks: list[SampleBlock]) -> np.ndarray:
+    return np.concatenate([b.data for b in blocks])
+
+
+def assert_exact(blocks: list[SampleBlock], channel: int, code: int, device_offset: int = 0) -> None:
+    """Every sample is the volts of the code the device sent at that scan: nothing invented or misplaced."""
+    idx = indices(blocks)
+    np.testing.assert_array_equal(values(blocks), tp.codes_to_volts(expected_codes(channel, idx - device_offset), code))

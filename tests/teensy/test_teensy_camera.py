@@ -1,4 +1,5 @@
-"""The camera on the Teensy backend: the issue's config records, an unplug is reported, a replug works."""
+"""The camera on the Teensy backend: the typed config as Python and YAML give it, two cameras on one port.
+(Unplug, replug and every other fault: tests/faults/test_faults_teensy.py.)"""
 
 from __future__ import annotations
 
@@ -9,50 +10,31 @@ import pytest
 from teensy_fakes import FakeDevice
 
 from spectrobot_lerobot.camera import SpectrobotCamera
-from spectrobot_lerobot.config import SpectrobotCameraConfig
-from spectrobot_lerobot.errors import SourceLostError
+from spectrobot_lerobot.config import SpectrobotCameraConfig, camera_config
+from spectrobot_lerobot.sources import TeensySourceConfig, open_sources
 
 pytestmark = pytest.mark.timeout(60)
 
 
-def camera(port: str, **overrides) -> SpectrobotCamera:
-    settings = {"source": "teensy", "port": port, "channel": 1, "sample_rate": 20_000, "range": 10.24}
-    return SpectrobotCamera(SpectrobotCameraConfig(**{**settings, **overrides}))
+def camera(port: str, **source) -> SpectrobotCamera:
+    settings = {"port": port, "channel": 1, "sample_rate": 20_000, "range": 10.24}
+    return SpectrobotCamera(SpectrobotCameraConfig(source=TeensySourceConfig(**{**settings, **source}), n_fft=64))
 
 
 def test_config_errors_name_the_field():
-    with pytest.raises(ValueError, match="range=3.0"):
-        SpectrobotCameraConfig(source="teensy", port="/dev/ttyACM2", range=3.0)
-    with pytest.raises(ValueError, match="port=''"):
-        SpectrobotCameraConfig(source="teensy")
+    with pytest.raises(ValueError, match=r"source\.range=3\.0 .*is invalid for source type 'teensy'"):
+        SpectrobotCameraConfig(source=TeensySourceConfig(port="/dev/ttyACM2", range=3.0))
+    with pytest.raises(ValueError, match=r"source\.port='' is invalid for source type 'teensy'"):
+        SpectrobotCameraConfig(source=TeensySourceConfig())
+    with pytest.raises(ValueError, match=r"source\.range=3\.0"):  # as YAML or --robot.cameras give it
+        camera_config({"type": "spectrobot", "source": {"type": "teensy", "port": "/dev/ttyACM2", "range": 3.0}})
 
 
-def test_unplug_raises_within_a_second_naming_the_port_and_replug_reconnects(fake: FakeDevice):
-    fake.plug("--exit-after", "400")  # 0.8 s of frames, then the port closes
-    cam = camera(fake.port)
-    cam.connect()
-    try:
-        frame = cam.read_latest()
-        assert frame.shape == (224, 224, 3) and frame.dtype == np.uint8
-        fake.wait_exit()
-        gone = time.monotonic()
-        with pytest.raises(SourceLostError) as err:
-            while time.monotonic() - gone < 1.0:
-                cam.read_latest(max_age_ms=2_000)
-                time.sleep(0.01)
-        assert time.monotonic() - gone < 1.0
-        assert fake.port in str(err.value)
-    finally:
-        cam.disconnect()
-    fake.unplug()
-    fake.plug()
-    cam.connect()
-    try:
-        time.sleep(0.3)
-        assert cam.read_latest().shape == (224, 224, 3)
-        assert cam.frame_info is not None and cam.frame_info.lost_samples == 0
-    finally:
-        cam.disconnect()
+def test_yaml_mapping_decodes_to_the_typed_config():
+    config = camera_config({"type": "spectrobot", "n_fft": 64,
+                            "source": {"type": "teensy", "port": "/dev/ttyACM0", "channel": "AIN2", "range": 5.12}})
+    assert config.source == TeensySourceConfig(port="/dev/ttyACM0", channel="AIN2", range=5.12)
+    assert config.source.chain == "teensy" and config.sample_rate == 20_000.0
 
 
 def test_two_cameras_on_one_port(fake: FakeDevice):
@@ -62,11 +44,14 @@ def test_two_cameras_on_one_port(fake: FakeDevice):
     try:
         b.connect()
         try:
+            assert open_sources() == {("teensy", fake.port): 2}  # one connection
             time.sleep(0.3)
             assert a.read_latest().shape == b.read_latest().shape == (224, 224, 3)
+            assert a.read_latest().dtype == np.uint8
         finally:
             b.disconnect()
         time.sleep(0.1)
         a.read_latest()
+        assert a.frame_info.lost_samples == 0  # b's arrival and departure were pauses, not gaps
     finally:
         a.disconnect()

@@ -1,56 +1,73 @@
 """spectrobot-calibrate: record a task motion, measure levels per band, suggest the dB window.
 
 The levels are exactly what the camera's pixels quantise: each column's PSD (the camera's definition),
-in dB, area-averaged onto the image rows. The suggested window puts `db_max` where at most `--clip` of
-those pixel levels would saturate at 255, and `db_min` where at most `--floor-clip` would be black. The
-two fractions differ on purpose: a saturated impact loses information, while a black pixel is only a
-noise-floor fluctuation below the window (the floor itself stays visible as dark grey).
+in dB, area-averaged onto the image rows (the camera's own image step, `ColumnImager.levels_db`). The
+suggested window puts `db_max` where at most `clip` of those levels would saturate at 255, and `db_min`
+where at most `floor_clip` would be black. The two fractions differ on purpose: a saturated impact loses
+information, while a black pixel is only a noise-floor fluctuation below the window (the floor itself
+stays visible as dark grey).
+
+    spectrobot-calibrate --camera.source.type=teensy --camera.source.port=/dev/ttyACM0 \
+        --camera.sensor=pzt_disk --seconds=20
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 from tqdm import tqdm
 
-from ..camera import RATE_TOLERANCE
 from ..config import SpectrobotCameraConfig
-from ..dsp.image import PSD_FLOOR, area_weights
+from ..dsp.image import ColumnImager
 from ..dsp.spectrogram import SpectrogramSettings, column_segments, psd_columns
-from ..errors import SourceConfigError
 from ..frames import sample_scaling
-from ..sources.base import acquire_source, release_source, source_class
-from . import plot
-from .common import CliError, add_camera_arguments, config_from_args, config_mapping, run_tool, yaml_flow
+from ..sources.base import SampleBlock, Subscription, acquire_source, check_rate, release_source
+from . import figures
+from .common import CliError, config_mapping, flow, parse_config, run_tool
 
 PROG = "spectrobot-calibrate"
 CHUNK_COLUMNS = 1024  # bounds memory on long, fast recordings
+SILENCE_S = 5.0
+
+
+@dataclass
+class CalibrateConfig:
+    camera: SpectrobotCameraConfig = field(default_factory=SpectrobotCameraConfig)  # the camera to calibrate
+    seconds: float = 10.0  # how long to record (do the task motion meanwhile)
+    clip: float = 1e-4  # largest fraction of pixels allowed to saturate at 255
+    floor_clip: float = 0.01  # largest fraction of pixels allowed below db_min (black)
+    bands: int = 8  # frequency bands in the report
+    out: Path = Path("calibration.png")  # the plot; the numbers go next to it as .json
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.seconds, int | float) and 0 < self.seconds <= 3600):
+            raise ValueError(f"seconds={self.seconds!r} is invalid: allowed (0, 3600]")
+        for name in ("clip", "floor_clip"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and 0 < value < 0.5):
+                raise ValueError(f"{name}={value!r} is invalid: it must be in (0, 0.5)")
+        if not (isinstance(self.bands, int) and 1 <= self.bands <= 64):
+            raise ValueError(f"bands={self.bands!r} is invalid: allowed 1..64")
 
 
 # ---- recording -----------------------------------------------------------------------------------
 def record(config: SpectrobotCameraConfig, seconds: float, progress: bool = True) -> tuple[np.ndarray, str, int]:
     """`seconds` of samples from the camera's source and channel, converted as the camera converts them:
     (samples, NaN where lost; unit; lost sample count)."""
-    cls = source_class(config.source)
-    spec, channel, options = cls.spec_for(config.settings())
     want = int(round(seconds * config.sample_rate))
-    source = acquire_source(spec, cls)
+    source = acquire_source(config.source.spec(), config.source.source_class())
     try:
-        sub = source.subscribe(channel, options, max_seconds=seconds + 5.0)
+        sub = source.subscribe(config.source.channel, config.source.channel_options(), max_seconds=seconds + 5.0)
         try:
-            if abs(sub.sample_rate - config.sample_rate) > RATE_TOLERANCE * config.sample_rate:
-                raise SourceConfigError(f"{spec.kind} {spec.address}: the device delivers {sub.sample_rate:g} S/s "
-                                        f"on {sub.channel.name!r} but sample_rate={config.sample_rate:g} was "
-                                        f"configured; set sample_rate: {sub.sample_rate:g}")
-            blocks = _collect(sub, want, progress)
+            check_rate(sub, config.sample_rate, source.name)
+            blocks = _collect(sub, source.name, want, progress)
         finally:
             source.unsubscribe(sub)
     finally:
@@ -66,15 +83,16 @@ def record(config: SpectrobotCameraConfig, seconds: float, progress: bool = True
     return (x if scale is None else x / scale), unit, lost
 
 
-def _collect(sub: Any, want: int, progress: bool) -> list[Any]:
-    blocks, have, last = [], 0, time.monotonic()
+def _collect(sub: Subscription, name: str, want: int, progress: bool) -> list[SampleBlock]:
+    blocks: list[SampleBlock] = []
+    have, last = 0, time.monotonic()
     with tqdm(total=want / sub.sample_rate, unit="s", desc="recording", file=sys.stderr,
               disable=None if progress else True, bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s") as bar:
         while have < want:
             new = sub.read(timeout=0.5)
             if not new:
-                if time.monotonic() - last > 5.0:
-                    raise TimeoutError(f"{sub.source.name}: no samples for 5 s (is the device streaming?)")
+                if time.monotonic() - last > SILENCE_S:
+                    raise TimeoutError(f"{name}: no samples for {SILENCE_S:g} s (is the device streaming?)")
                 continue
             last = time.monotonic()
             blocks += new
@@ -85,16 +103,14 @@ def _collect(sub: Any, want: int, progress: bool) -> list[Any]:
 
 # ---- analysis -------------------------------------------------------------------------------------
 def pixel_levels(x: np.ndarray, settings: SpectrogramSettings) -> np.ndarray:
-    """(columns, height) levels in dB that the camera's pixels quantise (row 0 = lowest frequency here);
-    columns touching lost samples are dropped."""
+    """(columns, height) levels in dB that the camera's pixels quantise (column 0 = lowest frequency
+    here); columns touching lost samples are dropped."""
     n_cols = settings.complete_columns(len(x))
-    n_bins = settings.band.stop - settings.band.start
-    index, weight = area_weights(n_bins, settings.height)
+    imager = ColumnImager(settings)
     out = []
     for first in range(0, n_cols, CHUNK_COLUMNS):
         psd = psd_columns(column_segments(x, settings, first, min(CHUNK_COLUMNS, n_cols - first)), settings)
-        db = 10.0 * np.log10(np.maximum(psd, PSD_FLOOR))
-        levels = np.einsum("crj,rj->cr", db[:, index], weight)
+        levels = imager.levels_db(psd)[:, ::-1]
         out.append(levels[~np.isnan(levels).any(axis=1)])
     return np.concatenate(out) if out else np.empty((0, settings.height))
 
@@ -102,10 +118,9 @@ def pixel_levels(x: np.ndarray, settings: SpectrogramSettings) -> np.ndarray:
 def row_frequencies(settings: SpectrogramSettings) -> np.ndarray:
     """Centre frequency of each image row, lowest first."""
     f = settings.frequencies[settings.band]
-    n_bins = len(f)
-    step = n_bins / settings.height
+    step = len(f) / settings.height
     centre_bin = (np.arange(settings.height) + 0.5) * step - 0.5
-    df = f[1] - f[0] if n_bins > 1 else 0.0
+    df = f[1] - f[0] if len(f) > 1 else 0.0
     return f[0] + centre_bin * df
 
 
@@ -146,113 +161,57 @@ def analyse(x: np.ndarray, settings: SpectrogramSettings, clip: float, floor_cli
 
 
 # ---- the figure -------------------------------------------------------------------------------------
-PLOT_W, PLOT_H = 820, 560
-HIST = (70, 50, 790, 300)  # x0, y0, x1, y1 of the histogram's plot area
-BANDS = (70, 370, 790, 520)
-
-
-def hist_x(db: float, lo: float, hi: float) -> int:
-    x0, _, x1, _ = HIST
-    return round(x0 + (db - lo) / (hi - lo) * (x1 - x0))
-
-
-def draw_calibration(result: dict[str, Any], unit: str) -> tuple[np.ndarray, tuple[float, float]]:
-    """(BGR image, the dB range of its x axis): the level histogram with both windows, and per-band
-    floor and peak."""
+def draw_calibration(result: dict[str, Any], unit: str, path: Path) -> tuple[float, float]:
+    """Write the figure: the level histogram with both windows, and floor and peak per band; returns the
+    histogram's dB range."""
     v = result["levels"].ravel()
     s, c = result["suggested"], result["current"]
-    lo = math.floor(min(v.min(), s["db_min"], c["db_min"]) / 10) * 10
-    hi = math.ceil(max(v.max(), s["db_max"], c["db_max"]) / 10) * 10
-    img = plot.canvas(PLOT_W, PLOT_H)
-    x0, y0, x1, y1 = HIST
-    plot.text(img, f"pixel levels, dB re 1 {unit}^2/Hz ({result['columns']} columns)", x0, 24, 0.5)
-    counts, edges = np.histogram(v, bins=max(10, round((hi - lo) * 2)), range=(lo, hi))
-    top = math.log10(counts.max() + 1)
-    for k, n in enumerate(counts):
-        if n:
-            h = math.log10(n + 1) / top * (y1 - y0)
-            cv2.rectangle(img, (hist_x(edges[k], lo, hi), round(y1 - h)), (hist_x(edges[k + 1], lo, hi), y1),
-                          (150, 150, 150), cv2.FILLED)
-    for t in plot.nice_ticks(lo, hi, 8):
-        plot.text(img, f"{t:g}", hist_x(t, lo, hi), y1 + 16, 0.35, align="center")
-    cv2.line(img, (x0, y1), (x1, y1), plot.INK, 1)
-    plot.text(img, "count (log scale)", x0, 42, 0.35)
-    for db, color in ((c["db_min"], plot.SECOND), (c["db_max"], plot.SECOND)):
-        plot.dashed_vline(img, hist_x(db, lo, hi), y0, y1, color)
-    for db in (s["db_min"], s["db_max"]):
-        x = hist_x(db, lo, hi)
-        cv2.line(img, (x, y0), (x, y1), plot.ACCENT, 2)
-    plot.text(img, f"suggested [{s['db_min']:g}, {s['db_max']:g}] dB", x1, 20, 0.4, plot.ACCENT, align="right")
-    plot.text(img, f"current [{c['db_min']:g}, {c['db_max']:g}] dB (dashed)", x1, 38, 0.4, plot.SECOND,
-              align="right")
-    # per band: floor (median) and peak
-    bx0, by0, bx1, by1 = BANDS
-    plot.text(img, "per band: floor (median level) and peak", bx0, by0 - 14, 0.45)
-
-    def y_of(db: float) -> int:
-        return round(by1 - (db - lo) / (hi - lo) * (by1 - by0))
-
-    for db, color in ((s["db_min"], plot.ACCENT), (s["db_max"], plot.ACCENT)):
-        plot.dashed_hline(img, bx0, bx1, y_of(db), color)
+    lo, hi = figures.nice_limits(min(v.min(), s["db_min"], c["db_min"]), max(v.max(), s["db_max"], c["db_max"]))
+    fig = figures.figure(8.0, 6.0)
+    top, bottom = fig.subplots(2, 1, height_ratios=(3, 2))
+    top.hist(v, bins=max(10, round((hi - lo) * 2)), range=(lo, hi), color="0.55", log=True,
+             label=f"pixel levels ({result['columns']} columns)")
+    for (name, w), style in ((("current", c), "--"), (("suggested", s), "-")):
+        color = "tab:blue" if name == "current" else "tab:red"
+        for edge in ("db_min", "db_max"):
+            top.axvline(w[edge], color=color, linestyle=style, linewidth=1.5,
+                        label=f"{name} window [{w['db_min']:g}, {w['db_max']:g}] dB" if edge == "db_min" else None)
+    top.set_xlim(lo, hi)
+    top.set_xlabel(f"level, dB re 1 {unit}\u00b2/Hz")
+    top.set_ylabel("pixels (log scale)")
+    top.legend(fontsize=8, loc="upper right")
+    top.set_title("Levels the camera's pixels quantise, and the dB window", fontsize=10)
     bands = result["bands"]
-    slot = (bx1 - bx0) / max(len(bands), 1)
-    for i, b in enumerate(bands):
-        cx = round(bx0 + (i + 0.5) * slot)
-        cv2.line(img, (cx, y_of(b["floor_db"])), (cx, y_of(b["peak_db"])), (150, 150, 150), 6)
-        cv2.circle(img, (cx, y_of(b["floor_db"])), 4, plot.SECOND, cv2.FILLED)
-        cv2.circle(img, (cx, y_of(b["peak_db"])), 4, plot.ACCENT, cv2.FILLED)
-        plot.text(img, plot.format_hz(b["f_low"]), cx, by1 + 16, 0.33, align="center")
-    for t in plot.nice_ticks(lo, hi, 4):
-        plot.text(img, f"{t:g}", bx0 - 6, y_of(t), 0.33, align="right", valign="center")
-    cv2.line(img, (bx0, by1), (bx1, by1), plot.INK, 1)
-    return img, (float(lo), float(hi))
+    centres = [(b["f_low"] + b["f_high"]) / 2 for b in bands]
+    width = (bands[0]["f_high"] - bands[0]["f_low"]) * 0.6 if bands else 1.0
+    bottom.bar(centres, [b["peak_db"] - b["floor_db"] for b in bands], bottom=[b["floor_db"] for b in bands],
+               width=width, color="0.8", label="floor (median) to peak")
+    bottom.plot(centres, [b["floor_db"] for b in bands], "o", color="tab:blue", label="floor (median)")
+    bottom.plot(centres, [b["peak_db"] for b in bands], "o", color="tab:red", label="peak")
+    for edge in (s["db_min"], s["db_max"]):
+        bottom.axhline(edge, color="tab:red", linewidth=1, linestyle=":")
+    bottom.xaxis.set_major_formatter(figures.hz_formatter())
+    bottom.set_xlabel("frequency band (Hz)")
+    bottom.set_ylabel(f"dB re 1 {unit}\u00b2/Hz")
+    bottom.legend(fontsize=8, loc="upper right")
+    figures.save(fig, path)
+    return float(lo), float(hi)
 
 
 # ---- the tool ----------------------------------------------------------------------------------------
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog=PROG, description="Record N seconds from a tactile source while you do the task motion, report the "
-        "noise floor and peak level per frequency band, and suggest db_min/db_max for the camera.",
-        epilog="example: spectrobot-calibrate --source opendaq --connection daq.nd://192.168.1.20 "
-        "--channel AI0 --sensor iepe_dragonfly --seconds 20")
-    parser.add_argument("--seconds", type=float, default=10.0, help="recording length (default 10)")
-    parser.add_argument("--clip", type=float, default=1e-4,
-                        help="largest fraction of pixels allowed to saturate at 255 (default 0.0001)")
-    parser.add_argument("--floor-clip", type=float, default=0.01,
-                        help="largest fraction of pixels allowed below db_min, drawn black (default 0.01)")
-    parser.add_argument("--bands", type=int, default=8, help="frequency bands in the report (default 8)")
-    parser.add_argument("--out", default="calibration.png", metavar="PNG", help="histogram plot (default "
-                        "calibration.png); the numbers go next to it as .json")
-    add_camera_arguments(parser)
-    return parser
-
-
 def main(argv: list[str] | None = None) -> None:
-    args = build_parser().parse_args(argv)
-
     def body() -> int:
-        if not args.seconds > 0:
-            raise CliError(f"--seconds {args.seconds!r} is invalid: it must be > 0")
-        for name in ("clip", "floor_clip"):
-            if not 0 < getattr(args, name) < 0.5:
-                raise CliError(f"--{name.replace('_', '-')} {getattr(args, name)!r} is invalid: it must be in "
-                               "(0, 0.5)")
-        if not 1 <= args.bands <= 64:
-            raise CliError(f"--bands {args.bands!r} is invalid: allowed 1..64")
-        config = config_from_args(args)
-        settings = config.spectrogram_settings()
-        x, unit, lost = record(config, args.seconds)
-        result = analyse(x, settings, args.clip, args.floor_clip, args.bands)
-        out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        img, axis = draw_calibration(result, unit)
-        plot.save_png(out, img)
-        suggested = {**config_mapping(config), "db_min": result["suggested"]["db_min"],
+        cfg = parse_config(CalibrateConfig, argv)
+        settings = cfg.camera.spectrogram_settings()
+        x, unit, lost = record(cfg.camera, cfg.seconds)
+        result = analyse(x, settings, cfg.clip, cfg.floor_clip, cfg.bands)
+        axis = draw_calibration(result, unit, cfg.out)
+        suggested = {**config_mapping(cfg.camera), "db_min": result["suggested"]["db_min"],
                      "db_max": result["suggested"]["db_max"]}
         summary = {k: v for k, v in result.items() if k != "levels"}
-        summary.update(unit=unit, seconds=args.seconds, lost_samples=lost, clip=args.clip,
-                       floor_clip=args.floor_clip, camera=suggested, plot=str(out), plot_db_range=list(axis))
-        out.with_suffix(".json").write_text(json.dumps(summary, indent=2) + "\n")
+        summary.update(unit=unit, seconds=cfg.seconds, lost_samples=lost, clip=cfg.clip, floor_clip=cfg.floor_clip,
+                       camera=suggested, plot=str(cfg.out), plot_db_range=list(axis))
+        cfg.out.with_suffix(".json").write_text(json.dumps(summary, indent=2) + "\n")
         _print(summary, settings)
         return 0
 
@@ -265,12 +224,12 @@ def _print(summary: dict[str, Any], settings: SpectrogramSettings) -> None:
           f"({settings.sample_rate:g} S/s), {summary['lost_samples']} samples lost; levels in dB re 1 {unit}^2/Hz")
     print(f"{'band':>22}  {'floor':>7}  {'peak':>7}")
     for b in summary["bands"]:
-        band = f"{plot.format_hz(b['f_low'])} - {plot.format_hz(b['f_high'])}"
+        band = f"{b['f_low']:g} - {b['f_high']:g} Hz"
         print(f"{band:>22}  {b['floor_db']:7.1f}  {b['peak_db']:7.1f}")
     print(f"{'all':>22}  {summary['floor_db']:7.1f}  {summary['peak_db']:7.1f}")
     for name in ("current", "suggested"):
         w = summary[name]
         print(f"{name:>9} window [{w['db_min']:g}, {w['db_max']:g}] dB: {100 * w['clipped']['below']:.2f}% "
               f"black, {100 * w['clipped']['above']:.2f}% saturated")
-    print(f"camera: {yaml_flow(summary['camera'])}")
+    print(f"camera: {flow(summary['camera'])}")
     print(f"wrote {summary['plot']} and {Path(summary['plot']).with_suffix('.json')}")

@@ -1,46 +1,61 @@
 """spectrobot-find: every tactile source this machine can reach, each with a `--robot.cameras` snippet.
 
-LeRobot's `lerobot-find-cameras` knows only opencv and realsense; this asks every spectrobot backend
-(simulated, openDAQ devices and their signals, Teensy serial ports that answer HELLO) through its `find()`.
+LeRobot's `lerobot-find-cameras` knows only opencv and realsense (it cannot list plugin cameras); this asks
+every spectrobot source type (simulated, openDAQ devices and their signals, Teensy serial ports that answer
+HELLO, ...) through its `find()`. Real devices come first; simulators (the simulated source, openDAQ's
+built-in reference devices) are marked and listed after them.
+
+    spectrobot-find                                 # every source type
+    spectrobot-find --types='[teensy, opendaq]' --json=true
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
+from dataclasses import dataclass, field
 from typing import Any
 
 from tqdm import tqdm
 
-from ..sources.base import SOURCE_TYPES, source_class
-from .common import CliError, cameras_snippet, make_config, run_tool, yaml_flow
+from ..config import camera_config, source_names
+from ..sources.base import source_types
+from .common import cameras_snippet, flow, parse_config, run_tool
 
 PROG = "spectrobot-find"
 INSTALL_HINTS = {"opendaq": "pip install 'lerobot_camera_spectrobot[opendaq]'",
-                 "teensy": "pip install 'lerobot_camera_spectrobot[teensy]'"}
+                 "teensy": "pip install 'lerobot_camera_spectrobot[teensy]'",
+                 "soundcard": "pip install 'lerobot_camera_spectrobot[soundcard]' and apt-get install libportaudio2"}
+NOT_LISTED = ("sim_world",)  # found through its robot, not on this machine
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog=PROG, description="List every spectrobot source this machine can reach and print, for each, a "
-        "ready-to-paste --robot.cameras argument.",
-        epilog="openDAQ devices outside discovery: set SPECTROBOT_OPENDAQ_CONNECTIONS=daq.nd://HOST,...; "
-        "Teensy ports that are not PJRC devices: SPECTROBOT_TEENSY_PORTS=/dev/ttyUSB0,...")
-    parser.add_argument("--source", action="append", metavar="KIND",
-                        help=f"only these backends (repeatable); default: all of {', '.join(SOURCE_TYPES)}")
-    parser.add_argument("--json", action="store_true", help="print one JSON list instead of text")
-    return parser
+@dataclass
+class FindConfig:
+    # source types to ask (default: all but sim_world, which the simulated robot provides)
+    types: list[str] = field(default_factory=list)
+    json: bool = False  # print one JSON document instead of text
+
+    def __post_init__(self) -> None:
+        known = source_names()
+        unknown = [t for t in self.types if t not in known]
+        if unknown:
+            raise ValueError(f"types={unknown} is invalid: allowed {', '.join(known)}")
+
+
+def is_simulator(entry: dict[str, Any]) -> bool:
+    """The simulated source, and openDAQ's built-in reference devices (daqref://, 1000 S/s sines)."""
+    return bool(entry.get("simulator")) or str(entry.get("connection", "")).startswith("daqref://")
 
 
 def discover(kinds: list[str]) -> tuple[list[dict[str, Any]], dict[str, str]]:
-    """(found entries, each with its `snippet`, and a status line per backend)."""
+    """(found entries, each with its `snippet`, real devices before simulators; a status line per type)."""
     found: list[dict[str, Any]] = []
     status: dict[str, str] = {}
-    for kind in tqdm(kinds, desc="searching", unit="backend", leave=False, file=sys.stderr,
+    configs = source_types()
+    for kind in tqdm(kinds, desc="searching", unit="source type", leave=False, file=sys.stderr,
                      disable=len(kinds) < 2 or None):
         try:
-            entries = source_class(kind).find()
+            entries = configs[kind].source_class().find()
         except ImportError as exc:
             status[kind] = f"unavailable ({exc}; {INSTALL_HINTS.get(kind, 'install its SDK')})"
             continue
@@ -48,36 +63,40 @@ def discover(kinds: list[str]) -> tuple[list[dict[str, Any]], dict[str, str]]:
             status[kind] = f"discovery failed: {exc}"
             continue
         for entry in entries:
-            config = dict(entry["config"])
             try:  # a snippet must be valid as printed
-                make_config({k: v for k, v in config.items() if k != "type"})
-            except CliError as exc:
+                camera_config(entry["config"])
+            except ValueError as exc:
                 entry = {**entry, "problem": str(exc)}
-            found.append({**entry, "snippet": cameras_snippet(config)})
-        status[kind] = f"{len(entries)} found" if entries else "nothing found"
+            found.append({**entry, "simulator": is_simulator(entry), "snippet": cameras_snippet(entry["config"])})
+        simulators = sum(is_simulator(e) for e in entries)
+        status[kind] = (f"{len(entries)} found" + (f" ({simulators} simulated)" if simulators else "")
+                        if entries else "nothing found")
+    found.sort(key=lambda e: e["simulator"])  # stable: real devices first, each type in its order
     return found, status
 
 
 def main(argv: list[str] | None = None) -> None:
-    args = build_parser().parse_args(argv)
-
     def body() -> int:
-        kinds = args.source or list(SOURCE_TYPES)
-        unknown = [k for k in kinds if k not in SOURCE_TYPES]
-        if unknown:
-            raise CliError(f"--source {unknown[0]!r} is invalid: allowed {', '.join(SOURCE_TYPES)}")
+        cfg = parse_config(FindConfig, argv)
+        kinds = cfg.types or [k for k in source_names() if k not in NOT_LISTED]
         found, status = discover(list(dict.fromkeys(kinds)))
-        if args.json:
+        if cfg.json:
             print(json.dumps({"sources": found, "status": status}, indent=2, default=str))
             return 0
-        for kind in status:
-            print(f"{kind}: {status[kind]}")
-            for entry in (e for e in found if e["source"] == kind):
-                print(f"  {entry.get('name', entry['id'])}  [{entry['id']}]")
-                print(f"    camera:  {yaml_flow(entry['config'])}")
+        for kind, line in status.items():
+            print(f"{kind}: {line}")
+        for title, simulated in (("devices", False), ("simulators", True)):
+            entries = [e for e in found if e["simulator"] == simulated]
+            if entries:
+                print(f"\n{title}:")
+            for entry in entries:
+                print(f"  {entry.get('name', entry['id'])}  [{entry['id']}]" + ("  (simulator)" if simulated else ""))
+                print(f"    camera:  {flow(entry['config'])}")
                 print(f"    {entry['snippet']}")
                 if "problem" in entry:
                     print(f"    (this config does not validate: {entry['problem']})")
+        if not found:
+            print("\nnothing to plug in found; check the cable, the device's power and the extras installed")
         return 0
 
     run_tool(PROG, body)

@@ -16,17 +16,15 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 from scipy.stats import binomtest
 
 from ..episodes import CONTENT_CLASSES, EpisodeLabel, find_episode_files, read_episodes
-from . import plot
+from . import figures
 from .common import CliError, run_tool
 
 PROG = "spectrobot-report"
 EVAL_INFO = "eval_info.json"
-SHORT = {"empty": "empty", "1_spacer": "1 sp", "7_spacers": "7 sp", "7_nuts": "7 nuts"}
 CHANCE = 1.0 / len(CONTENT_CLASSES)
 
 
@@ -145,105 +143,91 @@ def build_report(paths: list[str], confidence: float = 0.95) -> dict[str, Any]:
 
 
 # ---- text --------------------------------------------------------------------------------------
+NAMES = {"empty": "empty", "1_spacer": "1 plastic spacer", "7_spacers": "7 plastic spacers",
+         "7_nuts": "7 metallic nuts"}
+
+
 def _pct(x: float | None) -> str:
-    return "   -  " if x is None else f"{100 * x:5.1f}%"
+    return "    -  " if x is None else f"{100 * x:5.1f} %"
 
 
 def format_report(report: dict[str, Any]) -> str:
     level = round(100 * report["confidence"])
-    width = max(12, *(len(c["condition"]) for c in report["conditions"]))
-    lines = [f"{'condition':<{width}}  episodes  successes   rate   {level}% Wilson CI     grasp failures"]
+    width = max(17, *(len(c["condition"]) for c in report["conditions"]))
+    lines = [f"{'condition':<{width}}  episodes  successes     rate   {level} % Wilson CI        grasp failures"]
     for c in report["conditions"]:
         lines.append(f"{c['condition']:<{width}}  {c['episodes']:8d}  {c['successes']:9d}  {_pct(c['success_rate'])}"
                      f"  [{_pct(c['ci_low'])}, {_pct(c['ci_high'])}]  {c['grasp_failures']:14d}")
     for c in report["conditions"]:
-        lines += ["", f"{c['condition']}: confusion over {c['delivered']} delivered episodes "
-                      "(rows: true content, columns: chosen bin)",
-                  " " * 11 + "".join(f"{k:>10}" for k in CONTENT_CLASSES)]
+        lines += ["", f"{c['condition']}: success per box content (grasp failures count as failures)"]
+        for k in CONTENT_CLASSES:
+            p = c["per_class"][k]
+            lines.append(f"  {NAMES[k]:<{width}}  {p['successes']:3d}/{p['episodes']:<3d} {_pct(p['success_rate'])}  "
+                         f"[{_pct(p['ci_low'])}, {_pct(p['ci_high'])}]  grasp failures {p['grasp_failures']}")
+        lines += [f"{c['condition']}: confusion over {c['delivered']} delivered episodes "
+                  "(rows: true content, columns: chosen bin)",
+                  " " * 19 + "".join(f"{NAMES[k]:>19}" for k in CONTENT_CLASSES)]
         for k, row in zip(CONTENT_CLASSES, c["confusion"]["counts"], strict=True):
-            lines.append(f"{k:>11}" + "".join(f"{v:10d}" for v in row))
+            lines.append(f"{NAMES[k]:>19}" + "".join(f"{v:19d}" for v in row))
     lines += [f"warning: {w}" for w in report["warnings"]]
     return "\n".join(lines)
 
 
 # ---- the figure ----------------------------------------------------------------------------------
-BAR_TOP, BAR_BASE, BAR_LEFT = 60, 320, 70
-BAR_COLOR = (200, 140, 60)  # BGR
-MATRIX_CELL, MATRIX_BLOCK = 40, 260
-
-
-def draw_report(report: dict[str, Any]) -> tuple[np.ndarray, list[dict[str, Any]]]:
-    """(BGR image, bar geometry): success-rate bars with Wilson whiskers over confusion matrices."""
+def draw_report(report: dict[str, Any], path: Path) -> list[dict[str, Any]]:
+    """Write the figure: success rates per condition (all episodes, grasp failures as failures) with Wilson
+    whiskers and the chance line, per-class rates, and one confusion matrix per condition (delivered
+    episodes). Returns the bars drawn (condition, rate, interval) for checks."""
     conds = report["conditions"]
-    width = max(720, BAR_LEFT + 30 + 120 * len(conds), 40 + MATRIX_BLOCK * min(len(conds), 4))
-    per_row = max(1, (width - 40) // MATRIX_BLOCK)
-    rows = math.ceil(len(conds) / per_row)
-    height = BAR_BASE + 60 + rows * MATRIX_BLOCK + 10
-    img = plot.canvas(width, height)
+    n = len(conds)
+    cols = min(n, 4)
+    rows = math.ceil(n / cols)
+    fig = figures.figure(max(7.0, 3.2 * cols), 4.2 + 3.2 * rows)
+    grid = fig.add_gridspec(1 + rows, cols, height_ratios=[1.4] + [1.0] * rows)
+    ax = fig.add_subplot(grid[0, :])
     level = round(100 * report["confidence"])
-    plot.text(img, f"Success rate (all episodes, grasp failures as failures) with {level}% Wilson intervals",
-              BAR_LEFT, 24, 0.5)
-    right = width - 30
-    span = BAR_BASE - BAR_TOP
-
-    def y_of(p: float) -> int:
-        return round(BAR_BASE - p * span)
-
-    for t in (0.0, 0.2, 0.4, 0.6, 0.8, 1.0):
-        cv2.line(img, (BAR_LEFT, y_of(t)), (right, y_of(t)), plot.GRID, 1)
-        plot.text(img, f"{100 * t:.0f}%", BAR_LEFT - 8, y_of(t), align="right", valign="center")
-    slot = (right - BAR_LEFT) / max(len(conds), 1)
+    x = np.arange(n)
+    width = 0.8 / (1 + len(CONTENT_CLASSES))
     bars = []
     for i, c in enumerate(conds):
-        cx = round(BAR_LEFT + (i + 0.5) * slot)
-        half = round(min(40, slot * 0.3))
-        if c["success_rate"] is not None:
-            top = y_of(c["success_rate"])
-            cv2.rectangle(img, (cx - half, top), (cx + half, BAR_BASE), BAR_COLOR, cv2.FILLED)
-            lo, hi = y_of(c["ci_low"]), y_of(c["ci_high"])
-            cv2.line(img, (cx, lo), (cx, hi), plot.INK, 2)
-            for y in (lo, hi):
-                cv2.line(img, (cx - 8, y), (cx + 8, y), plot.INK, 2)
-            plot.text(img, f"{100 * c['success_rate']:.0f}%", cx + half + 4, top, 0.4, valign="top")
-            bars.append({"condition": c["condition"], "x": cx, "half_width": half, "top": top, "base": BAR_BASE,
-                         "ci_top": hi, "ci_bottom": lo})
-        name = c["condition"]
-        while plot.text_width(name) > slot - 6 and len(name) > 4:
-            name = name[:-2] + "~"
-        plot.text(img, name, cx, BAR_BASE + 18, align="center")
-        plot.text(img, f"{c['successes']}/{c['episodes']}", cx, BAR_BASE + 34, 0.35, align="center")
-    plot.dashed_hline(img, BAR_LEFT, right, y_of(CHANCE), plot.ACCENT)
-    plot.text(img, "chance", right, y_of(CHANCE) - 4, 0.35, plot.ACCENT, align="right")
-    cv2.line(img, (BAR_LEFT, BAR_BASE), (right, BAR_BASE), plot.INK, 1)
+        if c["success_rate"] is None:
+            continue
+        rate, lo, hi = c["success_rate"], c["ci_low"], c["ci_high"]
+        ax.bar(i - 0.4 + width / 2, rate, width, color="tab:blue", label="all episodes" if i == 0 else None)
+        ax.errorbar(i - 0.4 + width / 2, rate, yerr=[[rate - lo], [hi - rate]], color="black", capsize=4)
+        ax.text(i - 0.4 + width / 2, hi + 0.02, f"{100 * rate:.1f} %", ha="center", va="bottom", fontsize=8)
+        bars.append({"condition": c["condition"], "rate": rate, "ci": [lo, hi]})
+        for j, k in enumerate(CONTENT_CLASSES):
+            p = c["per_class"][k]
+            if p["success_rate"] is None:
+                continue
+            ax.bar(i - 0.4 + width * (j + 1.5), p["success_rate"], width, color=f"C{j + 1}", alpha=0.8,
+                   label=NAMES[k] if i == 0 else None)
+    ax.axhline(CHANCE, color="tab:red", linestyle="--", linewidth=1, label="chance (25 %)")
+    ax.set_xticks(x, [f"{c['condition']}\n{c['successes']}/{c['episodes']}" for c in conds])
+    ax.set_ylim(0, 1.35)
+    ax.set_yticks(np.linspace(0, 1, 6))
+    ax.yaxis.set_major_formatter(figures.FuncFormatter(lambda v, _: f"{100 * v:.0f} %"))
+    ax.set_ylabel("success rate")
+    ax.set_title(f"Success rate, {level} % Wilson intervals; grasp failures count as failures", fontsize=9)
+    ax.legend(fontsize=7, ncol=3, loc="upper center")
     for i, c in enumerate(conds):
-        x0 = 20 + (i % per_row) * MATRIX_BLOCK
-        y0 = BAR_BASE + 60 + (i // per_row) * MATRIX_BLOCK
-        _draw_matrix(img, c, x0, y0)
-    return img, bars
-
-
-def _draw_matrix(img: np.ndarray, c: dict[str, Any], x0: int, y0: int) -> None:
-    counts = np.array(c["confusion"]["counts"])
-    n = len(CONTENT_CLASSES)
-    left, top = x0 + 55, y0 + 30
-    plot.text(img, f"{c['condition']} ({c['delivered']} delivered)", x0, y0 + 12, 0.42)
-    for r in range(n):
-        total = counts[r].sum()
-        plot.text(img, SHORT[CONTENT_CLASSES[r]], left - 5, top + (r + 0.5) * MATRIX_CELL, 0.35,
-                  align="right", valign="center")
-        for k in range(n):
-            share = counts[r, k] / total if total else 0.0
-            shade = round(255 - 200 * share)
-            p0 = (left + k * MATRIX_CELL, top + r * MATRIX_CELL)
-            p1 = (p0[0] + MATRIX_CELL - 1, p0[1] + MATRIX_CELL - 1)
-            cv2.rectangle(img, p0, p1, (shade, shade, shade), cv2.FILLED)
-            cv2.rectangle(img, p0, p1, plot.GRID, 1)
-            plot.text(img, str(counts[r, k]), p0[0] + MATRIX_CELL / 2, p0[1] + MATRIX_CELL / 2, 0.4,
-                      (255, 255, 255) if share > 0.5 else plot.INK, align="center", valign="center")
-    for k in range(n):
-        plot.text(img, SHORT[CONTENT_CLASSES[k]], left + (k + 0.5) * MATRIX_CELL, top + n * MATRIX_CELL + 14,
-                  0.33, align="center")
-    plot.text(img, "rows: true   columns: chosen bin", left, top + n * MATRIX_CELL + 32, 0.33)
+        m = fig.add_subplot(grid[1 + i // cols, i % cols])
+        counts = np.array(c["confusion"]["counts"])
+        totals = counts.sum(axis=1, keepdims=True)
+        share = np.divide(counts, totals, out=np.zeros(counts.shape, float), where=totals > 0)
+        m.imshow(share, cmap="Blues", vmin=0, vmax=1)
+        for r in range(counts.shape[0]):
+            for k in range(counts.shape[1]):
+                m.text(k, r, str(counts[r, k]), ha="center", va="center", fontsize=8,
+                       color="white" if share[r, k] > 0.5 else "black")
+        m.set_xticks(range(len(CONTENT_CLASSES)), [NAMES[k].replace(" ", "\n") for k in CONTENT_CLASSES], fontsize=7)
+        m.set_yticks(range(len(CONTENT_CLASSES)), [NAMES[k] for k in CONTENT_CLASSES], fontsize=7)
+        m.set_xlabel("chosen bin", fontsize=8)
+        m.set_ylabel("true content", fontsize=8)
+        m.set_title(f"{c['condition']} ({c['delivered']} delivered)", fontsize=8)
+    figures.save(fig, path)
+    return bars
 
 
 # ---- the tool --------------------------------------------------------------------------------------
@@ -270,9 +254,8 @@ def main(argv: list[str] | None = None) -> None:
             raise CliError(str(exc)) from None
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        img, bars = draw_report(report)
+        bars = draw_report(report, out / "report.png")
         report["plot"] = {"file": str(out / "report.png"), "bars": bars}
-        plot.save_png(out / "report.png", img)
         (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
         print(format_report(report))
         print(f"\nwrote {out / 'report.json'} and {out / 'report.png'}")

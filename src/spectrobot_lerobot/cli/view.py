@@ -1,194 +1,168 @@
-"""spectrobot-view: the camera's live spectrogram with a frequency axis in Hz, a time axis and the dB window.
+"""spectrobot-view: the camera's live spectrogram with its frequency axis in Hz, a time axis and a dB colorbar.
 
-A window where a display exists (and cv2 was built with GUI support); otherwise a PNG of the image once
-its history is full, or an mp4 of `--seconds N`. The spectrogram area shows the camera's frame itself,
-each pixel enlarged `--scale` times (nearest neighbour), so what you see is what the policy gets.
+A window where a display exists (matplotlib's Tk backend); otherwise, or with `--out`, a PNG of the image
+once its history is full, or an H.264 mp4 of `--seconds N` that browsers play. The spectrogram area shows
+the camera's frame itself, pixel for pixel, so what you see is what the policy gets.
+
+    spectrobot-view --camera.source.type=teensy --camera.source.port=/dev/ttyACM0 --camera.sensor=pzt_disk
+    spectrobot-view --camera.n_fft=64 --seconds=3 --out=view.mp4
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
-import cv2
 import numpy as np
 from tqdm import tqdm
 
 from ..camera import SpectrobotCamera
 from ..config import SpectrobotCameraConfig
-from ..dsp.spectrogram import SpectrogramSettings
-from . import plot
-from .common import CliError, add_camera_arguments, config_from_args, run_tool
+from . import figures
+from .common import CliError, parse_config, run_tool
 
 PROG = "spectrobot-view"
-LEFT, RIGHT, TOP, BOTTOM = 86, 96, 44, 44  # margins around the spectrogram, in pixels
-BAR_WIDTH = 16
-VIDEO_SUFFIXES = {".mp4": "mp4v", ".avi": "MJPG"}
+SUFFIXES = (".png", ".mp4")
 
 
-# ---- axes ----------------------------------------------------------------------------------------
-def frequency_to_row(settings: SpectrogramSettings, f: float) -> float:
-    """Continuous image row of frequency `f` (0 = the top edge; row r spans [r, r+1)): the frame's rows
-    area-average the band's bins, highest frequency in row 0."""
-    band = settings.frequencies[settings.band]
-    df = settings.sample_rate / settings.n_fft
-    u = (f - band[0]) / df + 0.5  # bin coordinate: bin b spans [b, b+1), its frequency at b + 0.5
-    return settings.height - u * settings.height / len(band)
+@dataclass
+class ViewConfig:
+    camera: SpectrobotCameraConfig = field(default_factory=SpectrobotCameraConfig)  # the camera to view
+    seconds: float | None = None  # how long: window until closed, PNG once the image is full, mp4 one image span
+    out: Path | None = None  # write this .png or .mp4 instead of opening a window
+    colormap: str = "gray"  # any matplotlib colormap; gray is exactly what the policy gets
+    width_in: float = 7.5  # figure size, inches
+    height_in: float = 4.8
+    dpi: int = 110
+    window: bool = True  # open a window when a display exists (false: always write a file)
+
+    def __post_init__(self) -> None:
+        if self.seconds is not None and not (isinstance(self.seconds, int | float) and 0 < self.seconds <= 3600):
+            raise ValueError(f"seconds={self.seconds!r} is invalid: allowed (0, 3600]")
+        if self.out is not None and self.out.suffix.lower() not in SUFFIXES:
+            raise ValueError(f"out={str(self.out)!r} is invalid: give a .png or .mp4 file")
+        import matplotlib
+
+        if self.colormap not in matplotlib.colormaps:
+            raise ValueError(f"colormap={self.colormap!r} is invalid: give a matplotlib colormap, e.g. gray, "
+                             "viridis, magma, inferno")
+        if not 50 <= self.dpi <= 600:
+            raise ValueError(f"dpi={self.dpi!r} is invalid: allowed 50..600")
 
 
-def frequency_ticks(settings: SpectrogramSettings, count: int = 6) -> list[tuple[float, float]]:
-    """(frequency, row) of round-numbered ticks inside the image."""
-    ticks = []
-    for f in plot.nice_ticks(settings.f_min, settings.band_max, count):
-        row = frequency_to_row(settings, f)
-        if 0 <= row <= settings.height:
-            ticks.append((f, row))
-    return ticks
-
-
-def time_ticks(settings: SpectrogramSettings, count: int = 5) -> list[tuple[float, float]]:
-    """(seconds before now, column) ticks; the newest column (right edge) is 0 s."""
-    span = settings.width * settings.hop / settings.sample_rate
-    return [(0.0 - t, settings.width - t / span * settings.width) for t in plot.nice_ticks(0.0, span, count)]
-
-
-def view_size(settings: SpectrogramSettings, scale: int) -> tuple[int, int]:
-    """(width, height) of the composed view."""
-    return LEFT + settings.width * scale + RIGHT, TOP + settings.height * scale + BOTTOM
-
-
-def compose(frame: np.ndarray, config: SpectrobotCameraConfig, unit: str | None, scale: int = 2,
-            label: str = "") -> np.ndarray:
-    """The camera frame enlarged, with labelled frequency and time axes and the dB window's grey bar."""
-    s = config.spectrogram_settings()
-    w, h = view_size(s, scale)
-    img = plot.canvas(w, h, (24, 24, 24))
-    fg = (235, 235, 235)
-    sw, sh = s.width * scale, s.height * scale
-    img[TOP:TOP + sh, LEFT:LEFT + sw] = cv2.resize(frame, (sw, sh), interpolation=cv2.INTER_NEAREST)
-    for f, row in frequency_ticks(s):
-        y = round(TOP + row * scale)
-        cv2.line(img, (LEFT - 6, y), (LEFT - 1, y), fg, 1)
-        plot.text(img, plot.format_hz(f), LEFT - 9, y, 0.38, fg, align="right", valign="center")
-    for t, col in time_ticks(s):
-        x = round(LEFT + col * scale)
-        cv2.line(img, (x, TOP + sh), (x, TOP + sh + 5), fg, 1)
-        plot.text(img, f"{t:g} s", x, TOP + sh + 18, 0.38, fg, align="center")
-    plot.text(img, "time", LEFT + sw / 2, TOP + sh + 36, 0.38, fg, align="center")
-    # the dB window: a grey ramp from db_max (top) to db_min (bottom), as pixels 255..0
-    bx = LEFT + sw + 14
-    ramp = np.linspace(255, 0, sh).round().astype(np.uint8)
-    img[TOP:TOP + sh, bx:bx + BAR_WIDTH] = ramp[:, None, None]
-    plot.text(img, f"{s.db_max:g} dB", bx + BAR_WIDTH + 4, TOP, 0.38, fg, valign="top")
-    plot.text(img, f"{s.db_min:g} dB", bx + BAR_WIDTH + 4, TOP + sh, 0.38, fg)
-    plot.text(img, f"re 1 {unit or 'unit'}^2/Hz", bx, TOP + sh + 32, 0.33, fg)
-    plot.text(img, label or "spectrobot", 8, 18, 0.45, fg)
-    details = (f"{s.sample_rate / 1000:g} kS/s  n_fft {s.n_fft}  {plot.format_hz(s.f_min)}-"
-               f"{plot.format_hz(s.band_max)}  {s.seconds:.2f} s  dB window [{s.db_min:g}, {s.db_max:g}]")
-    plot.text(img, details + ("  BLANK" if config.blank else ""), 8, 36, 0.36, fg)
-    return img
-
-
-# ---- output ------------------------------------------------------------------------------------
 def has_display() -> bool:
-    """A screen to draw on and a cv2 that can draw there (the headless wheels cannot)."""
+    """A screen to draw on and a GUI toolkit matplotlib can draw there."""
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         return False
-    gui = [line for line in cv2.getBuildInformation().splitlines() if line.strip().startswith("GUI:")]
-    return bool(gui) and not gui[0].strip().endswith("NONE")
-
-
-def _wait(seconds: float, desc: str) -> None:
-    """Sleep `seconds` with a progress bar when that is long enough to wonder."""
-    steps = max(1, round(seconds * 10))
-    for _ in tqdm(range(steps), desc=desc, file=sys.stderr, leave=False, disable=None if seconds > 1 else True,
-                  bar_format="{l_bar}{bar}| {elapsed}"):
-        time.sleep(seconds / steps)
-
-
-def write_png(cam: SpectrobotCamera, out: Path, seconds: float | None, scale: int, label: str) -> None:
-    wait = seconds if seconds is not None else cam.settings.seconds + 2.0 / float(cam.config.fps or 30)
-    _wait(wait, "filling the image")
-    plot.save_png(out, compose(cam.read_latest(), cam.config, cam.unit, scale, label))
-
-
-def write_video(cam: SpectrobotCamera, out: Path, seconds: float, scale: int, label: str) -> int:
-    fps = int(cam.config.fps or 30)
-    size = view_size(cam.settings, scale)
-    writer = cv2.VideoWriter(str(out), cv2.VideoWriter_fourcc(*VIDEO_SUFFIXES[out.suffix.lower()]), fps, size)
-    if not writer.isOpened():
-        raise OSError(f"could not open a video writer for {out}")
-    frames = max(1, round(seconds * fps))
     try:
-        for _ in tqdm(range(frames), desc="recording", unit="frame", file=sys.stderr, disable=None):
-            writer.write(compose(cam.read(), cam.config, cam.unit, scale, label))
-    finally:
-        writer.release()
-    return frames
+        import tkinter  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
-def show_window(cam: SpectrobotCamera, seconds: float | None, scale: int, label: str) -> None:
-    name = PROG
-    cv2.namedWindow(name)
-    deadline = None if seconds is None else time.monotonic() + seconds
+def label(cfg: SpectrobotCameraConfig) -> str:
+    source = cfg.source
+    where = next((str(getattr(source, n)) for n in ("connection", "port", "device", "world") if hasattr(source, n)),
+                 "")
+    text = f"{source.type} {where} channel {source.channel}".replace("  ", " ")
+    return text + (f" ({cfg.sensor})" if cfg.sensor else "") + ("  BLANK" if cfg.blank else "")
+
+
+def draw(fig, frame: np.ndarray, cam: SpectrobotCamera, cfg: ViewConfig):
+    fig.clear()
+    ax = fig.add_subplot()
+    image = figures.show_spectrogram(ax, frame, cam.spectrogram, cam.unit, cmap=cfg.colormap,
+                                     title=f"{label(cam.config)}\n{figures.settings_line(cam.spectrogram)}")
+    return image
+
+
+def write_png(cam: SpectrobotCamera, cfg: ViewConfig, out: Path) -> None:
+    wait = cfg.seconds if cfg.seconds is not None else 2.0 / cam.config.fps  # connect() filled the history
+    time.sleep(wait)
+    fig = figures.figure(cfg.width_in, cfg.height_in, cfg.dpi)
+    draw(fig, cam.read_latest(), cam, cfg)
+    figures.save(fig, out)
+
+
+def write_video(cam: SpectrobotCamera, cfg: ViewConfig, out: Path) -> int:
+    """Exactly seconds x fps camera frames, then rendered into an H.264 (yuv420p) mp4."""
+    import av
+
+    fps = cam.config.fps
+    seconds = cfg.seconds or cam.spectrogram.seconds
+    count = max(1, round(seconds * fps))
+    frames = [cam.read() for _ in tqdm(range(count), desc="recording", unit="frame", file=sys.stderr, disable=None)]
+    fig = figures.figure(cfg.width_in, cfg.height_in, cfg.dpi)
+    image = draw(fig, frames[0], cam, cfg)
+    first = figures.rgb(fig)
+    h, w = (first.shape[0] // 2) * 2, (first.shape[1] // 2) * 2  # yuv420p needs even sizes
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with av.open(str(out), "w", options={"movflags": "faststart"}) as container:
+        stream = container.add_stream("libx264", rate=fps, options={"crf": "18", "preset": "veryfast"})
+        stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
+        for frame in tqdm(frames, desc="encoding", unit="frame", file=sys.stderr, disable=None):
+            image.set_data(figures.to_db(frame, cam.spectrogram))
+            picture = av.VideoFrame.from_ndarray(figures.rgb(fig)[:h, :w], format="rgb24")
+            for packet in stream.encode(picture):
+                container.mux(packet)
+        for packet in stream.encode():
+            container.mux(packet)
+    return count
+
+
+def show_window(cam: SpectrobotCamera, cfg: ViewConfig) -> int:
+    """A live window until it is closed (or `seconds` pass); returns the frames shown."""
+    import matplotlib
+
+    matplotlib.use("TkAgg", force=True)
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(PROG, figsize=(cfg.width_in, cfg.height_in), dpi=cfg.dpi, layout="constrained")
+    image = draw(fig, cam.read_latest(), cam, cfg)
+    image.set_animated(True)  # redrawn alone each frame (blitting): axes, labels and colorbar stay as drawn
+    plt.show(block=False)
+    fig.canvas.draw()
+    fig.set_layout_engine("none")  # the layout is done; do not recompute it on every frame
+    background = fig.canvas.copy_from_bbox(fig.bbox)
+    ax = image.axes
+    shown = 0
+    deadline = None if cfg.seconds is None else time.monotonic() + cfg.seconds
     try:
-        while deadline is None or time.monotonic() < deadline:
-            cv2.imshow(name, compose(cam.read(), cam.config, cam.unit, scale, label))
-            key = cv2.waitKey(1) & 0xFF
-            if key in (ord("q"), 27) or cv2.getWindowProperty(name, cv2.WND_PROP_VISIBLE) < 1:
-                break
+        while plt.fignum_exists(fig.number) and (deadline is None or time.monotonic() < deadline):
+            image.set_data(figures.to_db(cam.read(), cam.spectrogram))
+            fig.canvas.restore_region(background)
+            ax.draw_artist(image)
+            fig.canvas.blit(ax.bbox)
+            fig.canvas.flush_events()
+            shown += 1
     finally:
-        cv2.destroyWindow(name)
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog=PROG, description="Live spectrogram of a tactile source, frequency axis in Hz and the dB window "
-        "shown: a window when a display exists (q or Esc closes it), otherwise a PNG, or an mp4 with --seconds.",
-        epilog="examples: spectrobot-view --channel 2 --n_fft 64 --seconds 3 --out view.mp4; "
-        "spectrobot-view --camera \"{type: spectrobot, source: teensy, port: /dev/ttyACM0, sensor: pzt_disk}\"")
-    parser.add_argument("--seconds", type=float, default=None,
-                        help="how long to show or record (window: until closed; PNG: until the image is full)")
-    parser.add_argument("--out", default=None, metavar="FILE", help="write FILE (.png, .mp4 or .avi) instead of "
-                        "opening a window; default without a display: spectrobot-view.png, or .mp4 with --seconds")
-    parser.add_argument("--scale", type=int, default=2, help="enlarge each pixel this many times (default 2)")
-    parser.add_argument("--no-window", action="store_true", help="write a file even if a display exists")
-    add_camera_arguments(parser)
-    return parser
+        plt.close(fig)
+    return shown
 
 
 def main(argv: list[str] | None = None) -> None:
-    args = build_parser().parse_args(argv)
-
     def body() -> int:
-        if args.seconds is not None and not args.seconds > 0:
-            raise CliError(f"--seconds {args.seconds!r} is invalid: it must be > 0")
-        if not 1 <= args.scale <= 8:
-            raise CliError(f"--scale {args.scale!r} is invalid: allowed 1..8")
-        out = Path(args.out) if args.out else None
-        if out is not None and out.suffix.lower() not in {".png", *VIDEO_SUFFIXES}:
-            raise CliError(f"--out {args.out!r} is invalid: give a .png, .mp4 or .avi file")
-        config = config_from_args(args)
-        window = out is None and not args.no_window and has_display()
-        if out is None and not window:
-            out = Path("spectrobot-view.mp4" if args.seconds else "spectrobot-view.png")
-        if out is not None:
-            out.parent.mkdir(parents=True, exist_ok=True)
-        cam = SpectrobotCamera(config)
-        label = f"{config.source} {config.channel}" + (f" ({config.sensor})" if config.sensor else "")
+        cfg = parse_config(ViewConfig, argv)
+        window = cfg.out is None and cfg.window and has_display()
+        out = cfg.out or Path("spectrobot-view.mp4" if cfg.seconds else "spectrobot-view.png")
+        if out.suffix.lower() not in SUFFIXES:
+            raise CliError(f"--out {str(out)!r} is invalid: give a .png or .mp4 file")
+        cam = SpectrobotCamera(cfg.camera)
         cam.connect()
         try:
             if window:
-                show_window(cam, args.seconds, args.scale, label)
+                shown = show_window(cam, cfg)
+                print(f"showed {shown} frames in a window ({label(cam.config)})")
             elif out.suffix.lower() == ".png":
-                write_png(cam, out, args.seconds, args.scale, label)
-                print(f"wrote {out} ({cam.settings.seconds:.2f} s of history, {label})")
+                write_png(cam, cfg, out)
+                print(f"wrote {out} ({cam.spectrogram.seconds:.2f} s of history, {label(cam.config)})")
             else:
-                frames = write_video(cam, out, args.seconds or cam.settings.seconds, args.scale, label)
-                print(f"wrote {out} ({frames} frames at {config.fps} fps, {label})")
+                frames = write_video(cam, cfg, out)
+                print(f"wrote {out} ({frames} frames at {cam.config.fps} fps, H.264, {label(cam.config)})")
         finally:
             cam.disconnect()
         return 0

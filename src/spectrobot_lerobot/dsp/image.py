@@ -53,6 +53,7 @@ class ColumnImager:
         # rows top-first (highest frequency in row 0), and 10*log10 + the dB window folded into the weights:
         # pixel = sum_j log10(psd[index_j]) * weight_j * 10 * 255/(db_max-db_min) - db_min * 255/(db_max-db_min)
         scale = 255.0 / (settings.db_max - settings.db_min)
+        self._area = (index[::-1], weight[::-1])  # rows top-first, weights summing to 1 per row
         self._index = np.ascontiguousarray(index[::-1].T)  # (span, height)
         self._weight = np.ascontiguousarray(weight[::-1].T * 10.0 * scale).astype(np.float32)
         self._offset = np.float32(-settings.db_min * scale)
@@ -69,6 +70,13 @@ class ColumnImager:
         np.minimum(level, 255.0, out=level)
         np.rint(level, out=level)
         return level.astype(np.uint8).T
+
+    def levels_db(self, psd: np.ndarray) -> np.ndarray:
+        """(k, bins) PSD -> (k, height) levels in dB re 1 unit^2/Hz, highest frequency in column 0: what
+        `columns` quantises, before the dB window (float64; NaN where samples were missing)."""
+        index, weight = self._area
+        db = 10.0 * np.log10(np.maximum(psd, PSD_FLOOR))
+        return np.einsum("krj,rj->kr", db[:, index], weight)
 
     @staticmethod
     def to_rgb(gray: np.ndarray) -> np.ndarray:

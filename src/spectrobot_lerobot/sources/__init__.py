@@ -2,7 +2,7 @@
 Source, whose SDK is imported only when a camera connects. Importing this package registers the
 built-in source types."""
 
-from . import opendaq, simulated, teensy  # noqa: F401  (registers the source configs)
+from . import opendaq, simulated, soundcard, teensy  # noqa: F401  (registers the source configs)
 from .base import (
     DEFAULT_SAMPLE_RATE,
     ChannelInfo,
@@ -18,6 +18,7 @@ from .base import (
 )
 from .opendaq import OpenDAQSourceConfig
 from .simulated import SimulatedSourceConfig
+from .soundcard import SoundcardSourceConfig
 from .teensy import TeensySourceConfig
 
 __all__ = [
@@ -28,6 +29,7 @@ __all__ = [
     "SimulatedSourceConfig",
     "Source",
     "SourceConfig",
+    "SoundcardSourceConfig",
     "SourceSpec",
     "Subscription",
     "TeensySourceConfig",

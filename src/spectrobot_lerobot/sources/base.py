@@ -223,7 +223,7 @@ class Subscription:
             if not self._blocks and self._error is None and timeout > 0:
                 self._cond.wait(timeout)
             if not self._blocks and self._error is not None:
-                raise self._error
+                raise fresh_error(self._error)
             blocks = list(self._blocks)
             self._blocks.clear()
             self._queued = 0
@@ -397,28 +397,56 @@ class Source(ABC):
 class _Entry:
     source: Source
     users: int
+    opened: threading.Event = field(default_factory=threading.Event)  # set once open() ended, either way
+    failure: BaseException | None = None
 
 
 _registry: dict[tuple[str, str], _Entry] = {}
-_registry_lock = threading.Lock()
+_registry_lock = threading.Lock()  # guards the table only: never held while a device opens or closes
+
+
+def fresh_error(error: BaseException) -> BaseException:
+    """A new exception like `error` (same type and message), chained to it. Raising the one stored object
+    again and again would grow its traceback by a frame per raise, without bound."""
+    try:
+        new = type(error)(*error.args)
+    except Exception:  # an exception class with another constructor: keep the message
+        new = RuntimeError(str(error))
+    new.__cause__ = error
+    return new
 
 
 def acquire_source(spec: SourceSpec, factory: Callable[[SourceSpec], Source]) -> Source:
-    """The open source for `spec`, opening it on first use. Device-wide options must match."""
+    """The open source for `spec`, opening it on first use. Device-wide options must match. A device that
+    takes seconds to open (a handshake) delays only the cameras of that device."""
     with _registry_lock:
         entry = _registry.get(spec.key)
         if entry is not None:
             if dict(entry.source.spec.options) != dict(spec.options):
-                raise ValueError(
+                raise SourceConfigError(
                     f"{spec.kind} {spec.address!r} is already open with settings "
                     f"{dict(entry.source.spec.options)}; a second camera asked for {dict(spec.options)}. "
                     "Cameras sharing one device must agree on its device-wide settings.")
             entry.users += 1
-            return entry.source
-        source = factory(spec)
-        source.open()
-        _registry[spec.key] = _Entry(source, 1)
-        return source
+            opener = False
+        else:
+            entry = _registry[spec.key] = _Entry(factory(spec), 1)
+            opener = True
+    if opener:
+        try:
+            entry.source.open()
+        except BaseException as exc:
+            with _registry_lock:
+                _registry.pop(spec.key, None)
+                entry.failure = exc
+            entry.opened.set()
+            raise
+        entry.opened.set()
+        return entry.source
+    entry.opened.wait()
+    if entry.failure is not None:
+        raise fresh_error(entry.failure)
+    return entry.source
 
 
 def release_source(source: Source) -> None:
@@ -435,6 +463,6 @@ def release_source(source: Source) -> None:
 
 
 def open_sources() -> dict[tuple[str, str], int]:
-    """Open connections and their user counts (for tests and diagnostics)."""
+    """Open (or opening) connections and their user counts (for tests and diagnostics)."""
     with _registry_lock:
         return {k: e.users for k, e in _registry.items()}

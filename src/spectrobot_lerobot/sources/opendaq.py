@@ -12,12 +12,19 @@ jump in the index, and `device_time` is ticks * resolution (seconds since the do
 Faults: a data-descriptor change that alters the rate puts that channel into a `StreamFormatError`
 until the rate is right again; a lost device (connection status not Connected, or no samples for
 `STALL_S`) raises `SourceLostError` from `_poll` while openDAQ reconnects on its own; frames resume
-when it does, the gap counted from the ticks.
+when it does, the gap counted from the ticks. Every failure is reported as a new exception object, so
+no traceback grows while a fault lasts.
+
+Device connections are kept: the last camera leaving a device drops its readers but leaves the device
+in the shared Instance, and the next connect to the same connection string reuses it (when it is still
+connected). SDK 3.40.3 leaks three fds (an asio io_context: epoll, eventfd, timerfd) on every
+`remove_device` of a native-configuration (daq.nd://) device, so removing and re-adding would exhaust a
+1024-fd process after ~340 connect/disconnect cycles; `close_idle_devices()` removes the kept ones.
 """
 
 from __future__ import annotations
 
-import contextlib
+import atexit
 import logging
 import os
 import re
@@ -73,18 +80,26 @@ def _sdk() -> Any:
     return opendaq
 
 
-# ---- one Instance per process, shared by every device connection -------------------------------
+# ---- one Instance per process, and its device connections ---------------------------------------
 # The Instance lives as long as the process once made: with SDK 3.40.3 each Instance leaves 4 native
-# worker threads behind when it is dropped, so making a new one per connection would leak threads on
-# every reconnect. Device connections are what is reference counted (by the source registry); they
-# are removed from the Instance, and their threads end, when the last camera on them disconnects.
+# worker threads behind when it is dropped. Its devices are kept too (see the module doc): a device
+# whose last user leaves stays added, idle (no readers, so nothing streams), for the next connect.
+@dataclass
+class _HeldDevice:
+    device: Any
+    users: int = 0
+
+
 _instance_lock = threading.Lock()
 _instance: Any = None
-_instance_users = 0
+_devices: dict[str, _HeldDevice] = {}  # connection string -> device, in use or idle
+_connection_locks: dict[str, threading.Lock] = {}  # one add_device at a time per connection string
+_removals = 0  # devices removed from the Instance so far
 
 
-def acquire_instance() -> Any:
-    global _instance, _instance_users
+def shared_instance() -> Any:
+    """The process's openDAQ Instance, made on first use."""
+    global _instance
     with _instance_lock:
         if _instance is None:
             sdk = _sdk()
@@ -93,14 +108,95 @@ def acquire_instance() -> Any:
             level = os.environ.get(LOG_LEVEL_ENV, "Critical")
             builder.global_log_level = getattr(sdk.LogLevel, level, sdk.LogLevel.Critical)
             _instance = builder.build()
-        _instance_users += 1
         return _instance
 
 
-def release_instance() -> None:
-    global _instance_users
+def device_connected(device: Any) -> bool:
+    """Whether every link of the device (configuration, streaming) reports Connected."""
+    try:
+        statuses = device.connection_status_container.statuses
+        return all(str(v.name) == "Connected" for v in statuses.values())
+    except RuntimeError:
+        return False
+
+
+def open_device(connection: str) -> Any:
+    """The device for `connection`: the one already added (in use, or idle and still connected) or a
+    new one. Raises RuntimeError from the SDK when it cannot be opened. Pair with `close_device`."""
+    instance = shared_instance()
     with _instance_lock:
-        _instance_users = max(0, _instance_users - 1)
+        lock = _connection_locks.setdefault(connection, threading.Lock())
+    with lock:  # one add_device per connection string at a time
+        with _instance_lock:
+            held = _devices.get(connection)
+        if held is not None:
+            up = device_connected(held.device)
+            with _instance_lock:
+                if _devices.get(connection) is held and (held.users or up):
+                    held.users += 1
+                    return held.device
+            _remove_device(connection, held)  # idle and down: a fresh connection is the quicker way back
+        held = _HeldDevice(_add_device(instance, connection), users=1)
+        with _instance_lock:
+            _devices[connection] = held
+        return held.device
+
+
+def _add_device(instance: Any, connection: str) -> Any:
+    try:
+        return instance.add_device(connection)
+    except RuntimeError as exc:
+        # An Instance holds one device per local id; an idle one kept from another connection string may
+        # have this one's (a device that moved to another address; test servers all share theirs)
+        if "same local ID already exists" not in str(exc) or not close_idle_devices():
+            raise
+    return instance.add_device(connection)
+
+
+def close_device(connection: str) -> None:
+    """One user less; the device stays added, idle, for the next `open_device`."""
+    with _instance_lock:
+        held = _devices.get(connection)
+        if held is not None:
+            held.users = max(0, held.users - 1)
+
+
+def close_idle_devices(connection: str | None = None) -> int:
+    """Remove the idle devices (or the one of `connection`) from the Instance, at the cost of SDK 3.40.3's
+    three leaked fds each; returns how many were removed. Runs at exit, before the SDK is torn down."""
+    with _instance_lock:
+        idle = [(c, h) for c, h in _devices.items() if h.users == 0 and connection in (None, c)]
+    return sum(_remove_device(c, h) for c, h in idle)
+
+
+atexit.register(close_idle_devices)
+
+
+def kept_devices() -> dict[str, int]:
+    """Added devices and their users (0: idle, kept for reuse), for tests and diagnostics."""
+    with _instance_lock:
+        return {c: h.users for c, h in _devices.items()}
+
+
+def removed_devices() -> int:
+    """Devices this process has removed from the Instance (SDK 3.40.3 leaks three fds for each)."""
+    with _instance_lock:
+        return _removals
+
+
+def _remove_device(connection: str, held: _HeldDevice) -> bool:
+    """Remove `held` if it is still the idle device of `connection` (a user may have taken it meanwhile)."""
+    global _removals
+    with _instance_lock:
+        if _devices.get(connection) is not held or held.users:
+            return False
+        del _devices[connection]
+        _removals += 1
+    try:
+        shared_instance().remove_device(held.device)
+    except RuntimeError as exc:
+        log.debug("removing %s: %s", connection, exc)
+    return True
 
 
 # ---- descriptors --------------------------------------------------------------------------------
@@ -194,8 +290,8 @@ class _Channel:
     origin: int | None = None  # tick of index 0, fixed by the first sample
     next_index: int | None = None
     lost_samples: int = 0
-    error: StreamFormatError | None = None
-    users: int = 1
+    #: why the stream is unusable now (a rate change), or None; each report is a new StreamFormatError
+    format_problem: str | None = None
 
     @property
     def max_read(self) -> int:
@@ -214,7 +310,6 @@ class OpenDAQSource(Source):
         super().__init__(spec)
         self.connection = spec.address
         self.sample_rate = float(spec.options.get("sample_rate", DEFAULT_SAMPLE_RATE))
-        self._instance: Any = None
         self._device: Any = None
         self._channels: dict[str, _Channel] = {}
         self._rate_written = False
@@ -222,10 +317,8 @@ class OpenDAQSource(Source):
         self._last_status_check = 0.0
 
     def _connect(self) -> None:
-        sdk = _sdk()
-        self._instance = acquire_instance()
+        self._device = self._open_device()
         try:
-            self._device = self._add_device(sdk)
             device_properties = dict(self.spec.options.get("device_properties") or ())
             self._apply_device_properties(device_properties)
             self._write_rate(device_properties)
@@ -233,12 +326,13 @@ class OpenDAQSource(Source):
             self._disconnect()
             raise
 
-    def _add_device(self, sdk: Any) -> Any:
+    def _open_device(self) -> Any:
         try:
-            return self._instance.add_device(self.connection)
+            return open_device(self.connection)
         except RuntimeError as exc:
+            sdk = _sdk()
             prefixes = sorted(str(sdk.IDeviceType.cast_from(t).connection_string_prefix) + "://"
-                              for t in self._instance.available_device_types.values())
+                              for t in shared_instance().available_device_types.values())
             raise SourceConnectionError(
                 f"openDAQ could not open connection={self.connection!r}: {exc}. Is the device on and "
                 f"reachable? Prefixes this installation understands: {', '.join(prefixes)}") from None
@@ -247,16 +341,10 @@ class OpenDAQSource(Source):
         with self._lock:
             channels, self._channels = list(self._channels.values()), {}
         for channel in channels:
-            channel.reader = None
-        if self._device is not None and self._instance is not None:
-            try:
-                self._instance.remove_device(self._device)
-            except RuntimeError as exc:
-                log.debug("removing %s: %s", self.connection, exc)
-        self._device = None
-        if self._instance is not None:
-            self._instance = None
-            release_instance()
+            channel.reader = None  # dropping the reader disconnects it from the signal
+        if self._device is not None:
+            self._device = None
+            close_device(self.connection)  # kept, idle, for the next connect (see the module doc)
 
     # ---- device-wide settings ----------------------------------------------------------------
     def _devices(self) -> list[Any]:
@@ -356,8 +444,7 @@ class OpenDAQSource(Source):
             self._apply_channel_properties(signal, channel_properties)
         key = str(signal.global_id)
         existing = self._channels.get(key)
-        if existing is not None:
-            existing.users += 1
+        if existing is not None:  # another camera on this signal: the base class counts its subscribers
             return self._info(existing)
         timing = self._wait_for_rate(signal)
         sdk = _sdk()
@@ -398,12 +485,9 @@ class OpenDAQSource(Source):
             "set sample_rate to the device's rate or set the device's rate property")
 
     def _remove_channel(self, key: Hashable) -> None:
-        state = self._channels.get(str(key))
-        if state is None:
-            return
-        state.users -= 1
-        if state.users <= 0:
-            del self._channels[str(key)]
+        """The last subscriber of `key` left (the base class keeps the count): detach its reader."""
+        state = self._channels.pop(str(key), None)
+        if state is not None:
             state.reader = None  # dropping the reader disconnects it from the signal
 
     # ---- the reader thread -------------------------------------------------------------------
@@ -420,7 +504,7 @@ class OpenDAQSource(Source):
             problem = self._connection_problem()
         if channels and problem and now - self._last_samples > 2 * self.poll_interval_s:
             raise SourceLostError(f"openDAQ device {self.connection!r} is not connected ({problem}); "
-                                  "openDAQ keeps reconnecting")
+                                  "openDAQ keeps reconnecting")  # a new error per poll: no traceback grows
         if channels and now - self._last_samples > STALL_S:
             raise SourceLostError(f"openDAQ device {self.connection!r} sent no samples for "
                                   f"{now - self._last_samples:.1f} s")
@@ -475,28 +559,30 @@ class OpenDAQSource(Source):
 
     def _on_timing(self, state: _Channel, timing: DomainTiming) -> None:
         if rates_differ(timing.sample_rate, self.sample_rate):
-            state.error = StreamFormatError(
+            state.format_problem = (
                 f"openDAQ signal {state.name!r} of {self.connection!r} changed its sample rate to "
                 f"{timing.sample_rate:g} S/s mid-stream; the camera is configured for {self.sample_rate:g} S/s")
-            log.warning("%s", state.error)
-            self._fail_channel(state.key, state.error)
+            log.warning("%s", state.format_problem)
+            self._fail_channel(state)
             return
         if timing.resolution != state.timing.resolution:
             state.origin = None  # new tick unit: continue the index from where it was
-        if state.error is not None:
+        if state.format_problem is not None:
             log.info("%s %s: back at %g S/s", self.connection, state.name, timing.sample_rate)
-        state.timing, state.error = timing, None
+        state.timing, state.format_problem = timing, None
 
-    def _fail_channel(self, key: str, error: BaseException) -> None:
+    def _fail_channel(self, state: _Channel) -> None:
+        """Report the channel's format problem to its subscribers, as a new exception each time (one
+        stored and re-raised would collect a traceback entry per raise for as long as the fault lasts)."""
         with self._lock:
-            subs = list(self._subs.get(key, ()))
+            subs = list(self._subs.get(state.key, ()))
         for sub in subs:
-            sub.fail(error)
+            sub.fail(StreamFormatError(state.format_problem))
 
     def _deliver(self, state: _Channel, values: np.ndarray, ticks: np.ndarray) -> None:
         """Publish samples, split wherever the ticks are not evenly spaced (a gap inside a read)."""
-        if state.error is not None:
-            self._fail_channel(state.key, state.error)  # never mix two rates into one image
+        if state.format_problem is not None:
+            self._fail_channel(state)  # never mix two rates into one image
             return
         delta = state.timing.delta
         first, last = int(ticks[0]), int(ticks[-1])
@@ -511,7 +597,11 @@ class OpenDAQSource(Source):
         delta = state.timing.delta
         if state.origin is None:
             state.origin = first_tick - (state.next_index or 0) * delta
-        index = (first_tick - state.origin) // delta
+        offset = first_tick - state.origin
+        # the nearest sample slot: a restarted device's clock need not keep the old one's phase
+        index = (2 * offset + delta) // (2 * delta)
+        if index * delta != offset:
+            state.origin = first_tick - index * delta  # go on in the new phase
         if state.next_index is not None and index != state.next_index:
             if index > state.next_index:
                 state.lost_samples += index - state.next_index
@@ -538,29 +628,26 @@ class OpenDAQSource(Source):
         """Reachable openDAQ devices (discovery plus `connections` and $SPECTROBOT_OPENDAQ_CONNECTIONS)
         and their sampled signals, each with a ready camera config."""
         try:
-            instance = acquire_instance()
+            instance = shared_instance()
         except OpenDAQMissingError:
             return []
+        targets = list(connections or [])
+        targets += [c.strip() for c in os.environ.get(FIND_ENV, "").split(",") if c.strip()]
         try:
-            targets = list(connections or [])
-            targets += [c.strip() for c in os.environ.get(FIND_ENV, "").split(",") if c.strip()]
-            try:
-                targets += [str(info.connection_string) for info in instance.available_devices]
-            except RuntimeError as exc:
-                log.debug("openDAQ discovery failed: %s", exc)
-            found: list[dict[str, Any]] = []
-            for connection in dict.fromkeys(targets):
-                if connection.split("://", 1)[0] in FIND_PREFIXES:
-                    found += cls._describe_with_timeout(instance, connection)
-            return found
-        finally:
-            release_instance()
+            targets += [str(info.connection_string) for info in instance.available_devices]
+        except RuntimeError as exc:
+            log.debug("openDAQ discovery failed: %s", exc)
+        found: list[dict[str, Any]] = []
+        for connection in dict.fromkeys(targets):
+            if connection.split("://", 1)[0] in FIND_PREFIXES:
+                found += cls._describe_with_timeout(connection)
+        return found
 
     @classmethod
-    def _describe_with_timeout(cls, instance: Any, connection: str) -> list[dict[str, Any]]:
+    def _describe_with_timeout(cls, connection: str) -> list[dict[str, Any]]:
         """`_describe_device` on a helper thread: a device that never answers costs FIND_TIMEOUT_S."""
         result: list[list[dict[str, Any]]] = []
-        worker = threading.Thread(target=lambda: result.append(cls._describe_device(instance, connection)),
+        worker = threading.Thread(target=lambda: result.append(cls._describe_device(connection)),
                                   name=f"spectrobot-find {connection}", daemon=True)
         worker.start()
         worker.join(FIND_TIMEOUT_S)
@@ -569,9 +656,9 @@ class OpenDAQSource(Source):
         return result[0] if result else []
 
     @classmethod
-    def _describe_device(cls, instance: Any, connection: str) -> list[dict[str, Any]]:
-        try:
-            device = instance.add_device(connection)
+    def _describe_device(cls, connection: str) -> list[dict[str, Any]]:
+        try:  # shares the device with a camera streaming from it, and keeps it for the camera to come
+            device = open_device(connection)
         except RuntimeError as exc:
             log.debug("openDAQ %s: %s", connection, exc)
             return []
@@ -591,8 +678,7 @@ class OpenDAQSource(Source):
                                 "sample_rate": rate, "unit": _unit_symbol(s.descriptor), "config": config})
             return entries
         finally:
-            with contextlib.suppress(RuntimeError):
-                instance.remove_device(device)
+            close_device(connection)
 
 
 def _freeze(value: Any) -> Any:

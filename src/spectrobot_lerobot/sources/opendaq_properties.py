@@ -10,7 +10,7 @@ property objects.
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 from ..errors import SourceConfigError
@@ -131,20 +131,3 @@ def number_in_label(label: str) -> float | None:
     match = _NUMBER_WITH_PREFIX.match(label)
     return float(match.group(1)) * _PREFIX[match.group(2)] if match else None
 
-
-def describe(obj: Any, names: Iterable[str] | None = None) -> list[str]:
-    """'Name = value [choices]' lines for a user exploring a device."""
-    lines = []
-    for prop in obj.visible_properties:
-        if names is not None and prop.name not in names:
-            continue
-        labels = selection_labels(prop)
-        try:
-            value = obj.get_property_value(prop.name)
-        except RuntimeError:
-            value = "?"
-        extra = f"  choices: {', '.join(_choices(labels))}" if labels is not None else ""
-        if labels is None and (prop.min_value is not None or prop.max_value is not None):
-            extra = f"  range: {prop.min_value} .. {prop.max_value}"
-        lines.append(f"{prop.name} = {value}{extra}{'  (read-only)' if prop.read_only else ''}")
-    return lines

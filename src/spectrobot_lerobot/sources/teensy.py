@@ -1,26 +1,34 @@
 """Teensy 4.1 + ADS8688 over USB serial: the ~100 EUR acquisition chain of the paper.
 
-The wire protocol is `docs/teensy-protocol.md` (encoder/decoder in `teensy_protocol.py`); the firmware is
-`firmware/teensy41_ads8688/`. One `TeensySource` is one open serial port; the cameras on its channels
-share it. Their channel set is the union of what they asked for: adding or removing a channel runs STOP,
-CONFIG, START on the device, and the host keeps one sample-index line across such restarts (one index
-per scan, the same for every channel; a restart is a pause, not a gap).
+The wire protocol is `docs/teensy-protocol.md` (encoder/decoder and the per-stream header check in
+`teensy_protocol.py`); the firmware is `firmware/teensy41_ads8688/`. One `TeensySource` is one open serial
+port; the cameras on its channels share it. Their channel set is the union of what they asked for: adding
+or removing a channel runs STOP, CONFIG, START on the device, and the host keeps one sample-index line
+across such restarts (one index per scan, the same for every channel; a restart is a pause, not a gap,
+and the STOP reply's end index turns frames lost just before it into a gap of exactly their scans).
 
-Port I/O is serialised by `_io_lock`. Decoded samples go into a FIFO that only the reader thread empties
-into `_publish`, so blocks reach the cameras in stream order even when a subscribing thread ran the
-commands (and read data frames meanwhile) while the reader waited.
+Port I/O is serialised by `_io_lock`, taken through `_port()`: while a thread waits there to run commands,
+the reader steps aside instead of taking the lock straight back after its read (it would starve the
+command for tens of milliseconds). Decoded samples go into a FIFO that only the reader thread empties into
+`_publish`, so blocks reach the cameras in stream order even when a subscribing thread ran the commands
+(and read data frames meanwhile) while the reader waited.
+
+Every failure is raised as a new exception (chained to its cause) each time it is reported, so a dead
+port polled for hours keeps a traceback of a few frames.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import logging
 import os
 import random
+import select
 import threading
 import time
 from collections import deque
-from collections.abc import Hashable, Mapping
+from collections.abc import Hashable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,7 +43,9 @@ log = logging.getLogger(__name__)
 
 MAX_AGGREGATE_RATE = 500_000.0  # the ADS8688's conversion rate over all channels
 DEFAULT_RANGE_V = 10.24
-HANDSHAKE_TIMEOUT_S = 2.0
+HANDSHAKE_TIMEOUT_S = 2.0  # HELLO: a Teensy just plugged in may still be starting
+COMMAND_TIMEOUT_S = 0.5  # every other command: the device answers within 100 ms
+FREEZE_TIMEOUT_S = 1.0  # streaming, no frame for this long (or 5 frame periods): the device froze
 PROBE_TIMEOUT_S = 0.5
 PJRC_USB_VID = 0x16C0  # Teensy boards; find() probes only these (and SPECTROBOT_TEENSY_PORTS)
 PORTS_ENV = "SPECTROBOT_TEENSY_PORTS"
@@ -107,8 +117,29 @@ class TeensySourceConfig(SourceConfig):
         return {"range": float(self.range), "unipolar": self.unipolar}
 
 
+class _LinkGone(Exception):
+    """The port failed under us (unplugged, closed, the device process died); `cause` is pyserial's error."""
+
+    def __init__(self, cause: BaseException) -> None:
+        super().__init__(str(cause))
+        self.cause = cause
+
+
+def _open_error(port: str, exc: BaseException) -> SourceConnectionError:
+    """What opening the port failed on, in words that say what to do."""
+    code = getattr(exc, "errno", None)
+    if code in (errno.EAGAIN, errno.EWOULDBLOCK):
+        why = ("another program holds the port (a serial monitor, spectrobot-view, another recording); "
+               "close it first")
+    elif code in (errno.EACCES, errno.EPERM):
+        why = "no permission to open it: add your user to the 'dialout' group (Linux) or install PJRC's udev rules"
+    else:
+        why = "is the Teensy plugged in? `spectrobot-find` lists the ports that answer"
+    return SourceConnectionError(f"teensy {port!r}: cannot open the serial port ({exc}); {why}")
+
+
 class _Link:
-    """One open port plus its decoder: commands with tokens, replies matched by token."""
+    """One open port plus its decoder: commands with tokens, frames out. I/O failures raise _LinkGone."""
 
     def __init__(self, port: str, read_timeout: float) -> None:
         serial = _serial_module()
@@ -117,27 +148,54 @@ class _Link:
             # exclusive: a second process on the port (a probe, a viewer) would steal bytes from the stream
             self.serial = serial.Serial(port, 115200, timeout=read_timeout, write_timeout=1.0, exclusive=True)
         except (serial.SerialException, OSError, ValueError) as exc:
-            raise SourceConnectionError(
-                f"teensy {port!r}: cannot open the serial port ({exc}); is the Teensy plugged in? "
-                "`spectrobot-find` lists the ports that answer") from exc
+            raise _open_error(port, exc) from exc
         self.decoder = tp.FrameDecoder()
         self._token = random.getrandbits(31)  # stale replies from an earlier session never match
+        self._wake_r, self._wake_w = os.pipe()  # wake() ends a wait() at once (a stopping reader)
+        self._closing = threading.Lock()  # wake() from another thread never writes to a reused fd number
 
     def close(self) -> None:
         with contextlib.suppress(Exception):  # closing a vanished port may fail; it is closed either way
             self.serial.close()
+        with self._closing:
+            for fd in (self._wake_r, self._wake_w):
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+            self._wake_w = -1
+
+    def wait(self, timeout: float) -> bool:
+        """Whether bytes (or a hang-up) are there to read, waiting up to `timeout` or until wake(); called
+        with no lock held. A port closed meanwhile by another thread just ends the wait (read() then tells)."""
+        try:
+            ready = select.select([self.serial.fileno(), self._wake_r], [], [], timeout)[0]
+            if self._wake_r in ready:
+                os.read(self._wake_r, 64)
+            return self._wake_r not in ready and bool(ready)
+        except (OSError, ValueError, TypeError):
+            return True
+
+    def wake(self) -> None:
+        with self._closing, contextlib.suppress(OSError):
+            if self._wake_w >= 0:
+                os.write(self._wake_w, b"\0")
 
     def read(self) -> list[tp.Frame]:
-        """Frames decoded from what arrived within the read timeout. OSError/SerialException when gone."""
+        """Frames decoded from what arrived within the read timeout."""
         ser = self.serial
-        data = ser.read(max(1, ser.in_waiting))
-        if data and ser.in_waiting:
-            data += ser.read(ser.in_waiting)
+        try:
+            data = ser.read(max(1, ser.in_waiting))
+            if data and ser.in_waiting:
+                data += ser.read(ser.in_waiting)
+        except (OSError, TypeError) as exc:  # SerialException is an OSError; TypeError: pyserial, fd gone
+            raise _LinkGone(exc) from exc
         return self.decoder.feed(data) if data else []
 
     def send(self, command: int, payload: bytes = b"") -> int:
         self._token = (self._token + 1) & 0x7FFFFFFF
-        self.serial.write(tp.encode_frame(command, payload, counter=self._token))
+        try:
+            self.serial.write(tp.encode_frame(command, payload, counter=self._token))
+        except (OSError, TypeError) as exc:
+            raise _LinkGone(exc) from exc
         return self._token
 
 
@@ -156,27 +214,34 @@ class TeensySource(Source):
         self.hello: tp.Hello | None = None
         self._link: _Link | None = None
         self._io_lock = threading.RLock()
+        self._turns = threading.Condition()  # counts the threads waiting in _port() for the port
+        self._waiting = 0
         self._channels: dict[int, int] = {}  # channel -> range code, what the device streams
         self._replies: dict[int, tp.Reply] = {}
-        self._expected: set[int] = set()  # tokens of our commands still unanswered
+        self._expected: dict[int, int] = {}  # token -> command, of our commands still unanswered
         self._blocks: deque[tuple[int, int, np.ndarray]] = deque()  # (host index, mask, codes) to publish
-        self._streaming = False
+        self._stream: tp.StreamTracker | None = None  # the device stream we started, while it runs
         self._offset = 0  # host index of the current stream's scan 0
-        self._next_scan = 0  # device index expected next
-        self._next_counter = 0
-        self._counts = {"device_overflows": 0, "lost_samples": 0, "dropped_frames": 0, "stale_frames": 0,
-                        "restarts": 0}
-        self._lost_error: SourceLostError | None = None
+        self._last_frame = 0.0  # time.monotonic() of the last frame received
+        self._frame_period = 0.0  # s between data frames of the current stream
+        self._unresponsive = False  # a command timed out, or the stream froze: do not wait on the device
+        self._counts = {"device_overflows": 0, "lost_samples": 0, "dropped_frames": 0, "rejected_frames": 0,
+                        "stale_frames": 0, "index_resets": 0, "restarts": 0}
+        self._lost: tuple[str, BaseException] | None = None  # why the port is gone, and pyserial's error
         self._last_decoder_stats: dict[str, int | None] = {}  # kept when the link closes
 
     @property
     def stats(self) -> dict[str, Any]:
         """Link counters for frame info: frames, bytes, crc_errors, resyncs, skipped_bytes, foreign_frames,
-        device_overflows, lost_samples (scans lost, per channel), dropped_frames, stale_frames, restarts,
-        and stream_start_index (the host index of the current device stream's scan 0)."""
+        device_overflows, lost_samples (scans lost, per channel), dropped_frames (counter gaps),
+        rejected_frames (headers that disagreed with their stream), stale_frames, index_resets, restarts,
+        stream_start_index (the host index of the current device stream's scan 0) and index_end (the host
+        index after the last scan known: scans received + lost_samples, over the connection)."""
         link = self._link  # no lock: a frame-rate caller must not wait for the reader's serial read
         decoder = link.decoder.stats.as_dict() if link else dict(self._last_decoder_stats)
+        stream = self._stream
         return {**decoder, **self._counts, "sample_rate": self.sample_rate, "stream_start_index": self._offset,
+                "index_end": self._offset + (stream.line_end if stream else 0),
                 "channels": sorted(self._channels), "connected": link is not None}
 
     def _connect(self) -> None:
@@ -185,35 +250,50 @@ class TeensySource(Source):
         try:
             self.hello = self._handshake()
         except SourceLostError as exc:  # the port died during the handshake: still a failure to connect
-            link.close()
-            self._link = None
-            raise SourceConnectionError(str(exc)) from exc
+            self._close_link()
+            raise SourceConnectionError(
+                f"teensy {self.port!r}: the port closed during the handshake ({exc.__cause__}); is the Teensy "
+                "resetting or being flashed? Plug it in again and reconnect") from exc.__cause__
         except BaseException:
-            link.close()
-            self._link = None
+            self._close_link()
             raise
 
     def _handshake(self) -> tp.Hello:
-        hello = tp.parse_hello(self._command(tp.HELLO).body)
+        hello = tp.parse_hello(self._command(tp.HELLO, timeout=HANDSHAKE_TIMEOUT_S).body)
         if hello.protocol_version != tp.PROTOCOL_VERSION:
             raise self._version_error(hello.protocol_version)
         self._command(tp.STOP)
-        result = self._configure(0)  # learns the exact achieved rate before any camera asks
+        result = self._configure(0)  # a rate query: learns the exact achieved rate before any camera asks
         self.sample_rate = result.sample_rate
         return hello
 
+    def close(self) -> None:
+        self._stop.set()
+        link = self._link
+        if link is not None:
+            link.wake()  # the reader is in wait(): stop now, not at the end of its poll interval
+        super().close()
+
     def _disconnect(self) -> None:
-        with self._io_lock:
-            if self._link is None:
+        with self._port():
+            link = self._link
+            if link is None:
                 return
             try:
-                self._command(tp.STOP, timeout=0.5)
+                if self._unresponsive:
+                    link.send(tp.STOP)  # a device that stopped answering gets its STOP, unwaited
+                else:
+                    self._command(tp.STOP)
             except Exception as exc:  # a vanished device cannot be stopped; closing is all that is left
                 log.debug("teensy %s: STOP on disconnect failed: %s", self.port, exc)
-            link, self._link = self._link, None
-            if link is not None:
-                self._last_decoder_stats = link.decoder.stats.as_dict()
-                link.close()
+            self._close_link()
+
+    def _close_link(self) -> None:
+        link, self._link = self._link, None
+        self._stream = None
+        if link is not None:
+            self._last_decoder_stats = link.decoder.stats.as_dict()
+            link.close()
 
     # ---- channels -----------------------------------------------------------------------------------
     def _add_channel(self, channel: str | int, options: Mapping[str, Any]) -> ChannelInfo:
@@ -223,7 +303,7 @@ class TeensySource(Source):
             raise SourceConfigError(msg)
         code = tp.range_code(float(range_v), bool(unipolar))
         assert code is not None
-        with self._io_lock:
+        with self._port():
             if ch in self._channels and self._channels[ch] != code:
                 raise SourceConfigError(
                     f"teensy {self.port!r} channel {ch} already streams with range code {self._channels[ch]:#04x}; "
@@ -236,9 +316,9 @@ class TeensySource(Source):
         return ChannelInfo(key=ch, name=f"AIN{ch}", sample_rate=self.sample_rate, unit="V")
 
     def _remove_channel(self, key: Hashable) -> None:
-        with self._io_lock:
+        with self._port():
             wanted = {ch: code for ch, code in self._channels.items() if ch != key}
-            if self._link is None:  # lost: nothing to tell the device
+            if self._link is None or self._unresponsive:  # lost or frozen: a camera leaves without waiting
                 self._channels = wanted
                 return
             try:
@@ -256,8 +336,6 @@ class TeensySource(Source):
 
     def _restart(self, wanted: Mapping[int, int]) -> None:
         """STOP, CONFIG the channel set, START (nothing to start when no channel is left)."""
-        if self._link is None:
-            raise self._lost_error or SourceLostError(f"teensy {self.port!r} is not connected")
         old = dict(self._channels)
         self._command(tp.STOP)
         try:
@@ -289,39 +367,55 @@ class TeensySource(Source):
         return tp.parse_config_result(reply.body)
 
     # ---- commands -----------------------------------------------------------------------------------
-    def _command(self, command: int, payload: bytes = b"", timeout: float = HANDSHAKE_TIMEOUT_S,
+    def _command(self, command: int, payload: bytes = b"", timeout: float = COMMAND_TIMEOUT_S,
                  check: bool = True) -> tp.Reply:
         """Send a command and wait for its reply, decoding (and queueing) data frames meanwhile."""
         name = tp.COMMAND_NAMES.get(command, hex(command))
-        with self._io_lock:
+        with self._port():
             link = self._link
             if link is None:
-                raise self._lost_error or SourceConnectionError(f"teensy {self.port!r} is not open")
+                raise self._gone() if self._lost else SourceConnectionError(f"teensy {self.port!r} is not open")
             try:
                 token = link.send(command, payload)
-                self._expected.add(token)
+                self._expected[token] = command
                 try:
                     self._await_reply(link, token, name, timeout)
                 finally:
-                    self._expected.discard(token)
-            except (OSError, _serial_module().SerialException) as exc:
-                raise self._lost(exc) from exc
+                    self._expected.pop(token, None)
+            except _LinkGone as exc:
+                raise self._link_gone(exc.cause) from exc.cause
             reply = self._replies.pop(token)
         if check and not reply.ok:
             raise SourceConfigError(f"teensy {self.port!r} refused {name}: {reply.reason}")
         return reply
 
     def _await_reply(self, link: _Link, token: int, name: str, timeout: float) -> None:
-        foreign_before = link.decoder.stats.foreign_frames
+        stats = link.decoder.stats
+        foreign, frames, received = stats.foreign_frames, stats.frames, stats.bytes
         deadline = time.monotonic() + timeout
         while token not in self._replies:
-            if link.decoder.stats.foreign_frames > foreign_before:
-                raise self._version_error(link.decoder.stats.foreign_version)
+            if stats.foreign_frames > foreign:
+                raise self._version_error(stats.foreign_version)
             if time.monotonic() > deadline:
-                raise SourceConnectionError(
-                    f"teensy {self.port!r}: no answer to {name} within {timeout:g} s; is this a Teensy "
-                    "running firmware/teensy41_ads8688 (check with `spectrobot-find`)?")
+                self._unresponsive = True
+                raise self._no_reply_error(name, timeout, stats.frames - frames, stats.bytes - received)
             self._handle(link.read())
+
+    def _no_reply_error(self, name: str, timeout: float, frames: int, received: int) -> SourceConnectionError:
+        """Silence, another device's bytes, or a lost reply: three causes, three messages."""
+        where = f"teensy {self.port!r}: no answer to {name} within {timeout:g} s"
+        if frames:
+            return SourceConnectionError(
+                f"{where} although {frames} frames arrived: the reply was lost on the link or the firmware is "
+                "overloaded; disconnect and connect again")
+        if received:
+            return SourceConnectionError(
+                f"{where}: {received} bytes arrived, none of them a protocol frame: another device is on this "
+                "port (a Teensy with other firmware, a different board?); flash firmware/teensy41_ads8688 or "
+                "pick the right port (`spectrobot-find` lists the ports that answer)")
+        return SourceConnectionError(
+            f"{where}: the port is open but the device sends nothing; is it a Teensy running "
+            "firmware/teensy41_ads8688 (`spectrobot-find` lists the ports that answer)?")
 
     def _version_error(self, version: int | None) -> SourceConnectionError:
         return SourceConnectionError(
@@ -330,45 +424,71 @@ class TeensySource(Source):
 
     # ---- the byte stream -------------------------------------------------------------------------------
     def _handle(self, frames: list[tp.Frame]) -> None:
-        """In stream order: replies are stored by token, data frames become queued blocks."""
+        """In stream order: replies to our pending commands are stored by token (any other reply is
+        ignored), data frames go through the stream's header check into the queue."""
+        if frames:
+            self._last_frame = time.monotonic()
+            self._unresponsive = False
         for frame in frames:
             if frame.msg_type == tp.DATA:
-                self._on_data(frame)
-            elif frame.msg_type & tp.REPLY and frame.counter in self._expected:
+                if self._stream is None:
+                    self._counts["stale_frames"] += 1  # not from a stream we started (an earlier session)
+                else:
+                    self._queue(self._stream.feed(frame))
+            elif frame.msg_type == tp.REPLY | self._expected.get(frame.counter, -1):
                 reply = frame.reply()
                 self._replies[frame.counter] = reply
                 self._on_reply(reply)
 
     def _on_reply(self, reply: tp.Reply) -> None:
-        if reply.command in (tp.STOP, tp.CONFIG):
-            self._streaming = False  # CONFIG stops the device too
+        if reply.command == tp.STOP and reply.ok:
+            self._end_stream(tp.parse_stop_result(reply.body))
         elif reply.command == tp.START and reply.ok:
-            self._offset += self._next_scan  # the new stream continues the index line
-            self._next_scan = 0
-            self._next_counter = 0
-            self._streaming = True
+            self._end_stream(None)  # only if a STOP reply went missing
+            start = tp.parse_start_result(reply.body)
+            self._stream = tp.StreamTracker(start.channel_mask, start.scans_per_frame, self._counts)
+            self._frame_period = start.scans_per_frame / self.sample_rate
 
-    def _on_data(self, frame: tp.Frame) -> None:
-        if not self._streaming or frame.first_index < self._next_scan:
-            self._counts["stale_frames"] += 1  # from before our START (an earlier session)
-            return
-        self._counts["lost_samples"] += frame.first_index - self._next_scan
-        self._counts["dropped_frames"] += max(0, frame.counter - self._next_counter)
-        if frame.flags & tp.FLAG_OVERFLOW:
-            self._counts["device_overflows"] += 1
-        self._next_scan = frame.first_index + frame.scans
-        self._next_counter = frame.counter + 1
-        self._blocks.append((self._offset + frame.first_index, frame.channel_mask, frame.codes()))
+    def _end_stream(self, stop: tp.StopResult | None) -> None:
+        """The stream we started is over: the next one continues the host's index line after it."""
+        stream, self._stream = self._stream, None
+        if stream is not None:
+            self._queue(stream.end(stop))
+            self._offset += stream.line_end
+
+    def _queue(self, accepted: list[tuple[int, tp.Frame]]) -> None:
+        for index, frame in accepted:
+            self._blocks.append((self._offset + index, frame.channel_mask, frame.codes()))
+
+    @contextlib.contextmanager
+    def _port(self) -> Iterator[None]:
+        """The port, for a command or a sequence of them (re-entrant)."""
+        with self._turns:
+            self._waiting += 1
+        try:
+            with self._io_lock:
+                yield
+        finally:
+            with self._turns:
+                self._waiting -= 1
+                self._turns.notify_all()
 
     def _poll(self) -> None:
+        with self._turns:  # commands first: they read (and queue) the data frames meanwhile
+            self._turns.wait_for(lambda: not self._waiting, timeout=self.poll_interval_s)
+        link = self._link
+        readable = link.wait(self.poll_interval_s) if link is not None else False  # outside the lock
         with self._io_lock:
             link = self._link
             if link is None:
-                raise self._lost_error or SourceLostError(f"teensy {self.port!r} is not connected")
+                raise self._gone() if self._lost else SourceLostError(f"teensy {self.port!r} is not connected")
             try:
-                self._handle(link.read())
-            except (OSError, _serial_module().SerialException, TypeError) as exc:
-                raise self._lost(exc) from exc
+                frames = link.read() if readable else []
+            except _LinkGone as exc:
+                raise self._link_gone(exc.cause) from exc.cause
+            self._handle(frames)
+            if not frames and self._stream is not None:
+                self._check_frozen()
             blocks = list(self._blocks)
             self._blocks.clear()
             codes = dict(self._channels)
@@ -378,17 +498,31 @@ class TeensySource(Source):
                     self._publish(ch, tp.codes_to_volts(data[:, column], codes[ch]), first, first / self.sample_rate,
                                   self.sample_rate)
 
-    def _lost(self, exc: BaseException) -> SourceLostError:
-        """Close the vanished port; every later poll reports the loss until the camera reconnects."""
-        link, self._link = self._link, None
-        if link is not None:
-            self._last_decoder_stats = link.decoder.stats.as_dict()
-            link.close()
-        self._streaming = False
-        self._lost_error = SourceLostError(
-            f"teensy {self.port!r}: the device stopped answering ({exc}); unplugged? Reconnect the camera "
-            "after plugging it back in")
-        return self._lost_error
+    def _check_frozen(self) -> None:
+        """Streaming and nothing arrives: the port is open but the device froze (or its USB stalled)."""
+        quiet = time.monotonic() - self._last_frame  # the START reply counts: it is a frame
+        limit = max(FREEZE_TIMEOUT_S, 5 * self._frame_period)
+        if quiet > limit:
+            self._unresponsive = True
+            raise SourceLostError(
+                f"teensy {self.port!r}: streaming, but no data for {quiet:.1f} s (a frame is due every "
+                f"{self._frame_period * 1e3:.0f} ms): the device froze or its USB link stalled; the port is still "
+                "open and streaming goes on if it recovers, else reset the Teensy and reconnect")
+
+    def _link_gone(self, cause: BaseException) -> SourceLostError:
+        """Close the vanished port; every later poll reports the loss (a new error each time, chained to
+        `cause`) until the camera reconnects."""
+        self._close_link()
+        self._lost = (f"teensy {self.port!r}: the device stopped answering ({cause}); unplugged? Reconnect the "
+                      "camera after plugging it back in", cause)
+        return self._gone()
+
+    def _gone(self) -> SourceLostError:
+        assert self._lost is not None
+        message, cause = self._lost
+        error = SourceLostError(message)
+        error.__cause__ = cause
+        return error
 
     # ---- discovery ---------------------------------------------------------------------------------------
     @classmethod

@@ -1,4 +1,5 @@
-"""The Teensy 4.1 + ADS8688 wire protocol, version 1: frames, commands, replies and a resyncing decoder.
+"""The Teensy 4.1 + ADS8688 wire protocol, version 1: frames, commands, replies, a resyncing decoder and
+the check of each data frame's header against its stream.
 
 Pure Python + numpy, no I/O. The byte layout is specified in `docs/teensy-protocol.md`; the firmware's
 portable C (`firmware/teensy41_ads8688/spectrobot_frame.c`) implements the same, and the tests run the
@@ -60,7 +61,9 @@ CONFIG_PAYLOAD = struct.Struct("<B3x8sI")
 HELLO_BODY = struct.Struct("<B3sBBBxIII4x16s16s")
 CONFIG_BODY = struct.Struct("<BBHII8s")
 START_BODY = struct.Struct("<BBH")
-STOP_BODY = struct.Struct("<IIQ")
+STOP_BODY = struct.Struct("<IIQQ")  # frames_sent, overflow_events, dropped_scans, end_index
+STOP_BODY_V010 = struct.Struct("<IIQ")  # firmware 0.1.0: no end_index
+COUNTER_MODULO = 1 << 32
 
 
 def crc16(data: bytes | bytearray | memoryview) -> int:
@@ -171,6 +174,23 @@ class ConfigResult:
         return self.timer_clock_hz / self.period_ticks
 
 
+@dataclass(frozen=True)
+class StartResult:
+    channel_mask: int
+    channel_count: int
+    scans_per_frame: int
+
+
+@dataclass(frozen=True)
+class StopResult:
+    """The counters of the stream a STOP ended (or of the last one, when the device was idle)."""
+
+    frames_sent: int
+    overflow_events: int
+    dropped_scans: int
+    end_index: int | None  # first_index + scans of the stream's last frame sent; None from firmware 0.1.0
+
+
 def _text(raw: bytes) -> str:
     return raw.split(b"\0", 1)[0].decode("ascii", "replace")
 
@@ -183,6 +203,17 @@ def parse_hello(body: bytes) -> Hello:
 
 def parse_config_result(body: bytes) -> ConfigResult:
     return ConfigResult(*CONFIG_BODY.unpack_from(body))
+
+
+def parse_start_result(body: bytes) -> StartResult:
+    return StartResult(*START_BODY.unpack_from(body))
+
+
+def parse_stop_result(body: bytes) -> StopResult:
+    """Bodies only grow (later fields appended): read what this host knows, accept the older 16 bytes."""
+    if len(body) >= STOP_BODY.size:
+        return StopResult(*STOP_BODY.unpack_from(body))
+    return StopResult(*STOP_BODY_V010.unpack_from(body), None)
 
 
 # ---- decoding ---------------------------------------------------------------------------------------
@@ -334,3 +365,109 @@ def _header_at(buf: bytes, i: int) -> tuple[int, str, int]:
 
 def _data_shape_ok(mask: int, count: int, length: int) -> bool:
     return count >= 1 and mask.bit_count() == count and length > 0 and length % (2 * count) == 0
+
+
+# ---- the stream: which data frames to use ----------------------------------------------------------
+class StreamTracker:
+    """One device stream (START to STOP) as an index line: checks each data frame's header against the
+    stream (protocol section 3.1) and says which frames to use, at which line index, and what was lost.
+
+    `counter` and `first_index` advance together, so a header that passed its CRC-16 but claims another
+    index (about one corrupted header in 65 536, or a firmware bug) is told from a real jump: a frame
+    that does not continue the stream is held until the next frame confirms it (an overflow) or shows it
+    forged (discarded and counted). One forged frame therefore costs that frame, never the session.
+
+    `counts` is the connection's counter dict (shared by its streams): lost_samples, dropped_frames,
+    rejected_frames, device_overflows, index_resets.
+    """
+
+    def __init__(self, channel_mask: int, scans_per_frame: int, counts: dict[str, int]) -> None:
+        self.mask = channel_mask
+        self.scans_per_frame = scans_per_frame
+        self.counts = counts
+        self.next_index = 0  # device index after the last accepted frame
+        self.next_counter = 0
+        self.base = 0  # line index = base + device index (moves only if the device restarts its count)
+        self.held: Frame | None = None
+
+    @property
+    def line_end(self) -> int:
+        """The line index after the last scan of the stream known so far."""
+        return self.base + self.next_index
+
+    def _jump(self, frame: Frame, index: int, counter: int) -> int | None:
+        """How far `frame` lies past a line expecting (index, counter), in scans, once the frames lost on
+        the link (counter steps) are accounted for: 0 continues the line, > 0 is an overflow's size."""
+        frames = (frame.counter - counter) % COUNTER_MODULO
+        return frame.first_index - index - frames * self.scans_per_frame if frames < COUNTER_MODULO // 2 else None
+
+    def _fits(self, frame: Frame, index: int, counter: int) -> bool:
+        return self._jump(frame, index, counter) == 0
+
+    def _confirms(self, frame: Frame, held: Frame) -> bool:
+        """Whether `frame` continues the held frame's line: directly, or after a further overflow (sustained
+        overload flags frame after frame, each a jump of whole frames; the flag may be on a frame lost on
+        the link, then the counter shows that loss)."""
+        counter = (held.counter + 1) % COUNTER_MODULO
+        jump = self._jump(frame, held.first_index + self.scans_per_frame, counter)
+        if jump is None or jump < 0 or jump % self.scans_per_frame:
+            return False
+        return jump == 0 or bool(frame.flags & FLAG_OVERFLOW) or frame.counter != counter
+
+    def feed(self, frame: Frame) -> list[tuple[int, Frame]]:
+        """(line index, frame) of the frames to use now, in stream order."""
+        if frame.channel_mask != self.mask or frame.scans != self.scans_per_frame:
+            self.counts["rejected_frames"] += 1  # not this stream's shape: its scans show up as lost
+            return []
+        held, self.held = self.held, None
+        accepted = []
+        if held is not None and self._confirms(frame, held):
+            if held.first_index < self.next_index:  # confirmed, but behind us: the device restarted its count
+                self.counts["index_resets"] += 1
+                self.base += self.next_index - held.first_index
+                self.next_index, self.next_counter = held.first_index, held.counter
+            accepted.append(self._accept(held))
+        elif held is not None:
+            self.counts["rejected_frames"] += 1  # the held frame was not confirmed: its header lied
+        if self._fits(frame, self.next_index, self.next_counter):
+            accepted.append(self._accept(frame))
+        else:
+            self.held = frame  # a jump: an overflow, or a forged header; the next frame decides
+        return accepted
+
+    def end(self, stop: StopResult | None) -> list[tuple[int, Frame]]:
+        """The STOP reply closes the stream: its end_index and frames_sent decide a held frame and count the
+        frames lost just before the STOP. Without them (firmware 0.1.0, or no reply) a held frame cannot be
+        confirmed and is discarded."""
+        held, self.held = self.held, None
+        end_index = stop.end_index if stop is not None else None
+        accepted = []
+        if held is not None:
+            if end_index is not None and held.first_index >= self.next_index and self._ends_at(held, stop):
+                accepted.append(self._accept(held))
+            else:
+                self.counts["rejected_frames"] += 1
+        if end_index is not None and end_index > self.next_index:
+            self.counts["lost_samples"] += end_index - self.next_index
+            self.next_index = end_index
+        return accepted
+
+    def _ends_at(self, held: Frame, stop: StopResult) -> bool:
+        """Whether the stream can end at `stop` after `held`: the frames sent after it (by the counter)
+        fill the rest exactly, or with overflows between them (whole frames more); none after it: exact."""
+        after = (stop.frames_sent - 1 - held.counter) % COUNTER_MODULO
+        rest = (stop.end_index or 0) - held.first_index - self.scans_per_frame
+        if after >= COUNTER_MODULO // 2:
+            return False
+        if after == 0:
+            return rest == 0
+        return rest >= after * self.scans_per_frame and rest % self.scans_per_frame == 0
+
+    def _accept(self, frame: Frame) -> tuple[int, Frame]:
+        self.counts["lost_samples"] += frame.first_index - self.next_index
+        self.counts["dropped_frames"] += (frame.counter - self.next_counter) % COUNTER_MODULO
+        if frame.flags & FLAG_OVERFLOW:
+            self.counts["device_overflows"] += 1
+        self.next_index = frame.first_index + self.scans_per_frame
+        self.next_counter = (frame.counter + 1) % COUNTER_MODULO
+        return self.base + frame.first_index, frame

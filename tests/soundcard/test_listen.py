@@ -1,0 +1,146 @@
+"""spectrobot-listen: the signal chain against scipy, and the tool end to end through real ALSA devices."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import AlsaHome, tone_modules
+from scipy import signal
+
+from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig
+from spectrobot_lerobot.cli.listen import ListenConfig, Listener, Sonifier, main, resampler_for
+from spectrobot_lerobot.sources.base import open_sources
+from spectrobot_lerobot.sources.soundcard import SoundcardSourceConfig
+
+TONE_HZ, SOURCE_RATE, OUT_RATE = 30_000, 192_000, 48_000
+BAND, SHIFT = (25_000.0, 45_000.0), 24_000.0  # the 30 kHz tone plays at 6 kHz
+
+
+def _peak_hz(y: np.ndarray, rate: float) -> float:
+    spectrum = np.abs(np.fft.rfft(y * np.hanning(len(y))))
+    return float(np.fft.rfftfreq(len(y), 1 / rate)[np.argmax(spectrum)])
+
+
+# ---- the chain (pure) -----------------------------------------------------------------------------------------
+@pytest.mark.parametrize(("rate_in", "rate_out"), [(192_000, 48_000), (200_000, 48_000), (20_000, 44_100)])
+def test_the_streaming_resampler_equals_upfirdn_for_any_block_split(rate_in, rate_out):
+    r = resampler_for(rate_in, rate_out, 0.4 * min(rate_in, rate_out))
+    x = np.random.default_rng(0).standard_normal(30_000)
+    whole = signal.upfirdn(r.taps, x, r.up, r.down)
+    cuts = np.sort(np.random.default_rng(1).choice(np.arange(1, len(x)), 25, replace=False))
+    y = np.concatenate([r.process(part) for part in np.split(x, cuts)])
+    assert len(y) == (len(x) * r.up - 1) // r.down + 1
+    np.testing.assert_allclose(y, whole[:len(y)], rtol=0, atol=1e-12)
+
+
+def test_a_shifted_band_keeps_its_tone_level_and_lands_shift_hz_lower():
+    t = np.arange(SOURCE_RATE) / SOURCE_RATE
+    x = 0.5 * np.sin(2 * np.pi * TONE_HZ * t) + 0.5 * np.sin(2 * np.pi * 60_000 * t)  # 60 kHz: outside the band
+    son = Sonifier(SOURCE_RATE, OUT_RATE, BAND, SHIFT, gain_db=3.0)
+    y = np.concatenate([son.process(part) for part in np.array_split(x, 41)])
+    whole = Sonifier(SOURCE_RATE, OUT_RATE, BAND, SHIFT, gain_db=3.0).process(x)
+    np.testing.assert_allclose(y, whole, atol=1e-12)  # block splits are inaudible
+    steady = y[OUT_RATE // 10:]
+    assert _peak_hz(steady, OUT_RATE) == pytest.approx(TONE_HZ - SHIFT, abs=2)
+    assert np.sqrt(np.mean(steady ** 2)) == pytest.approx(0.5 / np.sqrt(2) * 10 ** (3 / 20), rel=0.02)
+    assert son.clipped == 0
+
+
+@pytest.mark.parametrize(("changes", "names"), [
+    ({"shift_hz": 5_000}, ["shift_hz=5000", "above half the band's width, 10000"]),
+    ({"shift_hz": 26_000}, ["shift_hz=26000", "at most band_low"]),
+    ({"shift_hz": 0}, ["band_high=45000", "plays up to 45000 Hz", "output_rate=48000", "21600"]),
+    ({"band_high": 120_000}, ["band_high=120000", "Nyquist", "192000"]),
+    ({"band_low": 50_000}, ["band_low=50000", "below band_high"]),
+    ({"gain_db": 200}, ["gain_db=200", "-80 to 80 dB"]),
+    ({"output": " "}, ["output=' '"]),
+])
+def test_bad_listen_settings_name_the_field(changes, names):
+    fields = {"camera": SpectrobotCameraConfig(source=SoundcardSourceConfig(sample_rate=SOURCE_RATE)),
+              "band_low": BAND[0], "band_high": BAND[1], "shift_hz": SHIFT, **changes}
+    with pytest.raises(ValueError) as err:
+        ListenConfig(**fields)
+    for name in names:
+        assert name in str(err.value)
+
+
+def test_a_bad_command_line_exits_2_with_the_message(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["--camera.source.type=soundcard", "--camera.source.device=card", "--shift_hz=-3"])
+    assert exit_.value.code == 2 and "shift_hz=-3" in capsys.readouterr().err
+
+
+# ---- end to end: a 192 kS/s tone in, the played audio read back from an ALSA file sink ------------------
+@pytest.fixture
+def rig(alsa: AlsaHome, pulse_factory):
+    """`card`: a 30 kHz tone at 192 kS/s (a sound server's null-sink monitor, paced); `speaker`: ALSA's file
+    plugin in front of a 48 kS/s null sink (paced), writing what is played to `rig.played`."""
+    pulse = pulse_factory(tone_modules("tone", SOURCE_RATE, TONE_HZ), f"module-null-sink sink_name=out rate={OUT_RATE}")
+    pulse.hold_latency("tone.monitor")
+    alsa.add("card", pulse.pcm("tone.monitor"))
+    alsa.add("outpulse", pulse.pcm("out"))
+    alsa.played = alsa.add_file_sink("speaker", slave="outpulse")
+    alsa.refresh()
+    return alsa
+
+
+ARGS = ["--camera.source.type=soundcard", "--camera.source.device=card", f"--camera.source.sample_rate={SOURCE_RATE}",
+        "--output=speaker", f"--band_low={BAND[0]:g}", f"--band_high={BAND[1]:g}", f"--shift_hz={SHIFT:g}"]
+
+
+def _check_played(path, seconds: float, level: float) -> None:
+    y = np.fromfile(path, "<f4").reshape(-1, 2)
+    assert np.array_equal(y[:, 0], y[:, 1])
+    y = y[:, 0].astype(np.float64)
+    assert len(y) >= (seconds - 1.5) * OUT_RATE  # less the first block's wait and what is in flight at the end
+    sound = np.flatnonzero(np.abs(y) > 0.01)
+    steady = y[sound[0] + OUT_RATE // 10:sound[-1] - OUT_RATE // 10]
+    assert len(steady) >= (seconds - 2.0) * OUT_RATE
+    assert _peak_hz(steady, OUT_RATE) == pytest.approx(TONE_HZ - SHIFT, abs=2)
+    assert np.sqrt(np.mean(steady ** 2)) == pytest.approx(level / np.sqrt(2), rel=0.03)
+    # no dropout: every 5 ms of the tone has the tone's level (a lost block would leave a hole or a click)
+    windows = steady[:len(steady) // 240 * 240].reshape(-1, 240)
+    rms = np.sqrt(np.mean(windows ** 2, axis=1))
+    assert rms.min() > 0.9 * level / np.sqrt(2) and rms.max() < 1.1 * level / np.sqrt(2)
+
+
+def test_listen_plays_the_shifted_tone_into_an_alsa_file_sink(rig, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main([*ARGS, "--gain_db=-6", "--seconds=4"])
+    out = capsys.readouterr()
+    assert exit_.value.code == 0, out.err
+    assert "0 lost samples played as silence, 0 output underflows, 0 clipped" in out.out
+    _check_played(rig.played, 4.0, 0.5 * 10 ** (-6 / 20))
+    assert not open_sources()
+
+
+@pytest.mark.slow
+def test_listen_plays_60_s_without_a_dropout(rig, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main([*ARGS, "--seconds=60"])
+    out = capsys.readouterr()
+    assert exit_.value.code == 0, out.err
+    assert "0 lost samples played as silence, 0 output underflows, 0 clipped" in out.out
+    _check_played(rig.played, 60.0, 0.5)
+
+
+def test_the_listener_shares_the_cameras_connection(rig):
+    camera_cfg = SpectrobotCameraConfig(source=SoundcardSourceConfig(device="card", sample_rate=SOURCE_RATE),
+                                        n_fft=512)
+    cam = SpectrobotCamera(camera_cfg)
+    cam.connect(warmup=False)
+    listener = Listener(ListenConfig(camera=camera_cfg, output="speaker", band_low=BAND[0], band_high=BAND[1],
+                                     shift_hz=SHIFT))
+    try:
+        listener.start()
+        try:
+            assert open_sources() == {("soundcard", "card"): 2}  # one device connection for both
+            cam.read()
+            listener.wait(3.0)  # an idle null sink takes up to 2 s to take its first block
+            assert listener.error is None and listener.played > 0.5 * OUT_RATE
+        finally:
+            listener.stop()
+        assert open_sources() == {("soundcard", "card"): 1}
+        cam.read()  # the camera goes on
+    finally:
+        cam.disconnect()
