@@ -10,7 +10,7 @@ EPISODES="${EPISODES:-40}" STEPS="${STEPS:-100000}" BATCH="${BATCH:-8}"
 ROLLOUT_EPISODES="${ROLLOUT_EPISODES:-4}" ROLLOUT_S="${ROLLOUT_S:-13}"
 EVAL_EPISODES="${EVAL_EPISODES:-20}" EVAL_STEPS="${EVAL_STEPS:-420}"
 CHUNK="${CHUNK:-30}" N_ACTION_STEPS="${N_ACTION_STEPS:-10}" DEVICE="${DEVICE:-cpu}"
-TACTILE="{tactile: {type: spectrobot, source: sim_world}}"
+TACTILE="{tactile: {type: spectrobot, source: {type: sim_world}}}"
 mkdir -p "$WORK"
 export HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}" HF_HOME="${HF_HOME:-$WORK/hf}"
 

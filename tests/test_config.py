@@ -37,6 +37,11 @@ def test_a_mapping_decodes_into_the_typed_source_as_lerobot_decodes_its_configs(
     assert isinstance(camera_config({}, default_source="sim_world").source, SimWorldSourceConfig)
 
 
+def test_an_unknown_source_type_is_refused_naming_it():
+    with pytest.raises(ValueError, match="webcam"):
+        camera_config({"source": {"type": "webcam", "channel": 1}})
+
+
 def test_a_dump_shows_only_the_fields_that_apply():
     dumped = draccus.encode(SpectrobotCameraConfig())
     assert dumped["source"] == {"type": "simulated", "channel": 0, "sample_rate": 20_000.0, "seed": 0, "paced": True}

@@ -76,3 +76,33 @@ def test_snippets_and_mappings_parse_back_with_lerobots_draccus():
     robot = draccus.parse(Robot, args=[arg.replace("--robot.", "--")])
     assert robot.cameras["tactile"] == camera
     assert config_mapping(SpectrobotCameraConfig()) == {"type": "spectrobot"}
+
+
+def test_a_dataset_whose_video_lost_a_frame_is_refused_naming_the_camera(tmp_path):
+    import av
+    import numpy as np
+    from lerobot.configs.video import RGBEncoderConfig
+    from lerobot.datasets import LeRobotDataset
+
+    from spectrobot_lerobot.cli.common import check_video_frames
+
+    features = {"observation.images.tactile": {"dtype": "video", "shape": (16, 16, 3),
+                                               "names": ["height", "width", "channels"]}}
+    ds = LeRobotDataset.create("local/guard", 30, features, root=tmp_path / "ds", use_videos=True,
+                               rgb_encoder=RGBEncoderConfig(vcodec="h264", crf=0, pix_fmt="yuvj444p"))
+    for i in range(10):
+        ds.add_frame({"observation.images.tactile": np.full((16, 16, 3), 20 * i, np.uint8), "task": "t"})
+    ds.save_episode()
+    ds.finalize()
+    check_video_frames(tmp_path / "ds")  # intact: passes
+    (video,) = (tmp_path / "ds" / "videos").rglob("*.mp4")
+    with av.open(str(video)) as src:  # what a dropped frame leaves: the same video one frame short
+        frames = [f.to_ndarray(format="rgb24") for f in src.decode(video=0)][:-1]
+    with av.open(str(video), "w") as dst:
+        stream = dst.add_stream("libx264", rate=30)
+        stream.width, stream.height, stream.pix_fmt = 16, 16, "yuv444p"
+        for f in frames:
+            dst.mux(stream.encode(av.VideoFrame.from_ndarray(f, format="rgb24")))
+        dst.mux(stream.encode())
+    with pytest.raises(CliError, match=r"observation.images.tactile videos hold 9 frames for 10 dataset frames"):
+        check_video_frames(tmp_path / "ds")

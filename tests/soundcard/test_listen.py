@@ -64,6 +64,16 @@ def test_bad_listen_settings_name_the_field(changes, names):
         assert name in str(err.value)
 
 
+@pytest.mark.parametrize(("rate", "shift", "band"), [(48_000, 0, (0, 21_600)), (20_000, 0, (0, 10_000)),
+                                                     (192_000, 24_000, (0, 45_600))])
+def test_the_default_band_is_the_cameras_cut_to_what_the_output_carries(rate, shift, band):
+    camera = SpectrobotCameraConfig(source=SoundcardSourceConfig(sample_rate=rate))
+    if shift:
+        camera = SpectrobotCameraConfig(source=SoundcardSourceConfig(sample_rate=rate), f_min=25_000)
+    cfg = ListenConfig(camera=camera, shift_hz=shift)
+    assert cfg.band == (band[0] or camera.f_min, band[1])
+
+
 def test_a_bad_command_line_exits_2_with_the_message(capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["--camera.source.type=soundcard", "--camera.source.device=card", "--shift_hz=-3"])

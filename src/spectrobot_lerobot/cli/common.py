@@ -79,6 +79,30 @@ def _required(source: Any) -> tuple[str, ...]:
 
 
 # ---- running a tool ----------------------------------------------------------------------------
+# ---- written datasets ---------------------------------------------------------------------------
+def check_video_frames(root: Any) -> None:
+    """Every video of a written LeRobot dataset holds exactly one frame per dataset frame. LeRobot's streaming
+    encoder drops frames (with a warning) when it falls behind; a dropped frame would shift every later image
+    of its file against the parquet rows, so a dataset written that way is refused, naming the camera."""
+    import json
+    from pathlib import Path
+
+    import av
+
+    root = Path(root)
+    info = json.loads((root / "meta" / "info.json").read_text())
+    for key, feature in info["features"].items():
+        if feature.get("dtype") != "video":
+            continue
+        frames = 0
+        for path in sorted((root / "videos" / key).rglob("*.mp4")):
+            with av.open(str(path)) as container:
+                frames += container.streams.video[0].frames
+        if frames != info["total_frames"]:
+            raise CliError(f"{root}: the {key} videos hold {frames} frames for {info['total_frames']} dataset "
+                           "frames (LeRobot's video encoder dropped some); write the dataset again")
+
+
 def run_tool(prog: str, body: Callable[[], int | None]) -> NoReturn:
     """Run a tool's body; usage errors exit 2, device errors 1, each as one `prog: error: ...` line."""
     try:

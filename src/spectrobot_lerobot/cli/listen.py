@@ -56,7 +56,7 @@ class ListenConfig:
     output_channels: int = 2  # the mono sound goes to every channel
     gain_db: float = 0.0  # dB applied to the filtered signal (in the source's unit: FS full scale plays as full scale)
     band_low: float | None = None  # Hz, lower band edge; None: the camera's f_min (0: no high-pass)
-    band_high: float | None = None  # Hz, upper band edge; None: the top of the camera's band
+    band_high: float | None = None  # Hz, upper band edge; None: the camera's band top, or what the output carries
     shift_hz: float = 0.0  # Hz: the band moves down by this much (heterodyne); 0: played as it is
     latency_s: float = 0.2  # output buffer: a longer one survives a busier machine, a shorter one lags less
     seconds: float | None = None  # stop after this long; None: until Ctrl-C
@@ -70,8 +70,11 @@ class ListenConfig:
     def band(self) -> tuple[float, float]:
         settings = self.camera.spectrogram_settings()
         low = float(self.camera.f_min) if self.band_low is None else float(self.band_low)
-        high = float(settings.band_max) if self.band_high is None else float(self.band_high)
-        return low, high
+        if self.band_high is not None:
+            return low, float(self.band_high)
+        # by default the whole camera band, cut where the output cannot carry it (a 48 kS/s card into 48 kS/s)
+        carried = AUDIBLE_FRACTION * float(self.output_rate) + float(self.shift_hz)
+        return low, min(float(settings.band_max), carried)
 
     def problems(self) -> list[str]:
         problems = [msg for msg in (

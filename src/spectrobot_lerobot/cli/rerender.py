@@ -29,7 +29,7 @@ from ..config import SpectrobotCameraConfig, camera_config
 from ..episodes import EPISODES_FILENAME
 from ..replay import Delivery, SessionRenderer, deliveries
 from ..sidecar import read_sessions
-from .common import CliError, parse_config, run_tool
+from .common import CliError, check_video_frames, parse_config, run_tool
 from .sim_dataset import VideoConfig
 
 PROG = "spectrobot-rerender"
@@ -162,7 +162,8 @@ def rerender(cfg: RerenderConfig) -> dict[str, Any]:
                                g=cfg.video.g, preset=cfg.video.preset)
     out = LeRobotDataset.create(cfg.out_repo_id or f"{cfg.dataset.repo_id}_rerendered", src.fps, features,
                                 root=cfg.out_root, robot_type=src.meta.robot_type, use_videos=True,
-                                rgb_encoder=encoder, streaming_encoding=True)
+                                rgb_encoder=encoder, streaming_encoding=True,
+                                encoder_queue_maxsize=0)  # unbounded: LeRobot drops frames when full
     new_renderers = {k: SessionRenderer(s, target) for k, s in enumerate(sessions)}
     starts, ends = src.meta.episodes["dataset_from_index"], src.meta.episodes["dataset_to_index"]
     report = []
@@ -186,6 +187,11 @@ def rerender(cfg: RerenderConfig) -> dict[str, Any]:
         shutil.rmtree(cfg.out_root, ignore_errors=True)  # no half-written dataset left behind
         raise
     out.finalize()
+    try:
+        check_video_frames(cfg.out_root)
+    except CliError:
+        shutil.rmtree(cfg.out_root, ignore_errors=True)
+        raise
     labels = Path(cfg.dataset.root) / EPISODES_FILENAME
     if labels.is_file():
         shutil.copy2(labels, Path(cfg.out_root) / EPISODES_FILENAME)

@@ -17,9 +17,11 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
+import os
 import shutil
 import sys
 import tempfile
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -34,7 +36,7 @@ from ..episodes import EPISODES_FILENAME, write_episode
 from ..sim.env import TASK, ShakeSortEnv, sim_camera
 from ..sim.expert import expert_action
 from ..sim.world import JOINTS
-from .common import CliError, parse_config, run_tool
+from .common import CliError, check_video_frames, parse_config, run_tool
 
 PROG = "spectrobot-sim-dataset"
 TACTILE = "tactile"
@@ -127,7 +129,8 @@ def _write_share(cfg: SimDatasetConfig, root: Path, episodes: range, position: i
     logging.getLogger("libav").setLevel(logging.ERROR)
     features = dataset_features(cfg)
     dataset = LeRobotDataset.create(cfg.repo_id, cfg.fps, features, root=root, robot_type="spectrobot_sim_so101",
-                                    use_videos=True, rgb_encoder=_encoder(cfg), streaming_encoding=True)
+                                    use_videos=True, rgb_encoder=_encoder(cfg), streaming_encoding=True,
+                                    encoder_queue_maxsize=0)  # unbounded: LeRobot drops frames when full
     tactile = {k: v for k, v in cfg.camera.items() if k != "type"}
     env = ShakeSortEnv(fps=cfg.fps, world_seed=cfg.world_seed, tactile=tactile, top_height=cfg.top_height,
                        top_width=cfg.top_width, box_spread=cfg.box_spread)
@@ -172,12 +175,18 @@ def write_dataset(cfg: SimDatasetConfig) -> Path:
         try:
             roots = [work / f"share-{i}" for i in range(jobs)]
             context = multiprocessing.get_context("spawn")  # no inherited threads or locks from the parent
-            with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+            with ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_exit_with_parent,
+                                     initargs=(os.getpid(),)) as pool:
                 results = list(pool.map(_write_share, [cfg] * jobs, roots, shares, range(jobs)))
             labels = [label for share in results for label in share]
             _merge(cfg, roots)
         finally:
             shutil.rmtree(work, ignore_errors=True)
+    try:
+        check_video_frames(cfg.root)
+    except CliError:
+        shutil.rmtree(cfg.root, ignore_errors=True)  # never leave a dataset whose images and rows disagree
+        raise
     for number, label in enumerate(labels):
         write_episode(labels_path, episode=number, **label)
     wall = time.perf_counter() - t0
@@ -185,6 +194,17 @@ def write_dataset(cfg: SimDatasetConfig) -> Path:
     print(f"{PROG}: wrote {cfg.episodes} episodes ({simulated:.0f} s simulated) to {cfg.root} in {wall:.0f} s "
           f"({simulated / wall:.1f}x real time, {jobs} job{'s' if jobs > 1 else ''}); labels in {labels_path}")
     return cfg.root
+
+
+def _exit_with_parent(parent: int) -> None:
+    """A worker whose parent was killed (SIGKILL: no cleanup ran) would wait forever on its own queue's pipe."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="spectrobot-parent-watch", daemon=True).start()
 
 
 def _merge(cfg: SimDatasetConfig, roots: list[Path]) -> None:

@@ -1,0 +1,156 @@
+"""Every command block of README.md is tested as written, so the README cannot drift from the code.
+
+Each fenced block is preceded by a marker: `<!-- test: run -->` (run as written; the slow tools are
+shortened by arguments appended to each call, through shell functions, never by rewriting the command),
+`<!-- test: parse -->` (every command parsed by its tool's own parser, connecting nothing: the commands that
+need hardware) or `<!-- test: skip: why -->`. Python blocks are compiled, YAML blocks loaded and every camera
+mapping in them decoded into the typed config, whatever their marker.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+import readme_parse
+import yaml
+
+from spectrobot_lerobot.config import camera_config
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+MARKER = re.compile(r"<!-- test: (run|parse|skip)(?::\s*(.*?))? -->")
+FENCE = re.compile(r"^```(\w*)\s*$")
+
+# Appended to every call of these tools in run mode (draccus: a later --x wins over an earlier one).
+SHORTEN = {
+    "lerobot-record": "--dataset.num_episodes=1 --dataset.episode_time_s=2 --dataset.reset_time_s=0",
+    "lerobot-train": "--steps=2 --batch_size=2 --num_workers=0 --save_freq=2 --log_freq=1 --policy.chunk_size=10 "
+    "--policy.n_action_steps=10 --policy.dim_model=64 --policy.dim_feedforward=128 --policy.n_encoder_layers=1 "
+    "--policy.n_vae_encoder_layers=1",
+    "lerobot-rollout": "--dataset.num_episodes=1 --dataset.episode_time_s=2",
+    "lerobot-eval": "--eval.n_episodes=1 --env.episode_length=20",
+    "spectrobot-sim-dataset": "--episodes=1 --jobs=1 --episode_time_s=2",
+    "spectrobot-view": "--window=false",
+    "spectrobot-calibrate": "--seconds=2",
+}
+
+
+@dataclass(frozen=True)
+class Block:
+    line: int  # 1-based line of the opening fence
+    lang: str
+    mode: str | None  # run, parse, skip; None: no marker
+    reason: str
+    text: str
+
+    @property
+    def id(self) -> str:
+        return f"L{self.line}-{self.lang or 'text'}-{self.mode}"
+
+
+def blocks(path: Path = README) -> list[Block]:
+    lines = path.read_text().splitlines()
+    found, i = [], 0
+    while i < len(lines):
+        fence = FENCE.match(lines[i])
+        if fence is None:
+            i += 1
+            continue
+        start, marker = i, MARKER.fullmatch(lines[i - 1].strip()) if i else None
+        i += 1
+        while not lines[i].startswith("```"):
+            i += 1
+        found.append(Block(start + 1, fence.group(1), marker and marker.group(1), (marker and marker.group(2)) or "",
+                           "\n".join(lines[start + 1:i]) + "\n"))
+        i += 1
+    return found
+
+
+def commands(script: str) -> list[list[str]]:
+    """A bash block's commands, each as argv (continuation lines joined, comments dropped)."""
+    out = []
+    for line in script.replace("\\\n", " ").splitlines():
+        argv = shlex.split(line, comments=True)
+        if argv:
+            out.append(argv)
+    return out
+
+
+ALL = blocks()
+
+
+def test_every_block_has_a_marker_and_every_skip_a_reason():
+    assert ALL, "README.md has no fenced blocks?"
+    unmarked = [b.line for b in ALL if b.mode is None]
+    assert not unmarked, f"README.md blocks without a <!-- test: ... --> marker at lines {unmarked}"
+    assert all(b.reason for b in ALL if b.mode == "skip"), "every skipped block says why"
+    assert not [b.line for b in ALL if b.mode in ("run", "parse") and b.lang not in ("bash", "python")]
+
+
+def test_the_readme_starts_with_the_two_setup_commands_and_ci_calls_the_test_command():
+    first = ALL[0]
+    assert [argv[0] for argv in commands(first.text)] == ["scripts/demo.sh", "scripts/test.sh"]
+    assert "scripts/test.sh" in (ROOT / ".ci" / "run").read_text()
+
+
+@pytest.mark.parametrize("block", [b for b in ALL if b.lang == "python"], ids=lambda b: b.id)
+def test_python_blocks_compile(block: Block):
+    compile(block.text, f"README.md:{block.line}", "exec")
+
+
+def _cameras(value: object) -> list[dict]:
+    if isinstance(value, dict):
+        found = [value] if value.get("type") == "spectrobot" else []
+        return found + [c for v in value.values() for c in _cameras(v)]
+    return []
+
+
+@pytest.mark.parametrize("block", [b for b in ALL if b.lang == "yaml"], ids=lambda b: b.id)
+def test_yaml_blocks_load_and_their_cameras_decode(block: Block):
+    cameras = _cameras(yaml.safe_load(block.text))
+    assert cameras, "a YAML block of this README shows a camera mapping"
+    for mapping in cameras:
+        camera_config({k: v for k, v in mapping.items() if k != "type"})
+
+
+PARSE = [b for b in ALL if b.mode == "parse"]
+
+
+@pytest.mark.parametrize("block", PARSE, ids=lambda b: b.id)
+def test_parse_blocks_parse_with_each_tools_own_parser(block: Block):
+    if block.lang == "python":
+        return  # compiled above
+    for argv in commands(block.text):
+        assert argv[0] in readme_parse.TOOLS or readme_parse.lerobot_config(argv[0]) is not None, (
+            f"README.md:{block.line}: {argv[0]} has no parser here; mark the block run or skip")
+        readme_parse.parse(argv[0], argv[1:])
+
+
+RUN = [b for b in ALL if b.mode == "run"]
+
+
+def _wrappers() -> str:
+    return "".join(f'{tool}() {{ command {tool} "$@" {args}; }}\n' for tool, args in SHORTEN.items())
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+@pytest.mark.parametrize("block", RUN, ids=lambda b: b.id)
+def test_run_blocks_run_as_written(block: Block, tmp_path: Path):
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
+           "MPLBACKEND": "Agg"}
+    env.pop("DISPLAY", None)  # spectrobot-view writes its file instead of opening a window
+    if block.lang == "python":
+        argv = [sys.executable, "-c", block.text]
+    else:
+        argv = ["bash", "-c", "set -euo pipefail\n" + _wrappers() + block.text]
+    done = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=840)
+    assert done.returncode == 0, (
+        f"README.md:{block.line} failed ({done.returncode}):\n{done.stdout[-4000:]}\n{done.stderr[-6000:]}")
