@@ -11,6 +11,9 @@ ROLLOUT_EPISODES="${ROLLOUT_EPISODES:-4}" ROLLOUT_S="${ROLLOUT_S:-13}"
 EVAL_EPISODES="${EVAL_EPISODES:-20}" EVAL_STEPS="${EVAL_STEPS:-420}"
 CHUNK="${CHUNK:-30}" N_ACTION_STEPS="${N_ACTION_STEPS:-10}" DEVICE="${DEVICE:-cpu}"
 TACTILE="{tactile: {type: spectrobot, source: {type: sim_world}}}"
+# lossless tactile video (README, "Storing tactile frames"): LeRobot's default AV1 moves grey levels, i.e. dB
+LOSSLESS=(--dataset.rgb_encoder.vcodec=h264 --dataset.rgb_encoder.crf=0 --dataset.rgb_encoder.pix_fmt=yuvj444p
+          --dataset.rgb_encoder.preset=ultrafast)
 mkdir -p "$WORK"
 export HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}" HF_HOME="${HF_HOME:-$WORK/hf}"
 
@@ -20,7 +23,7 @@ lerobot-record --robot.type=spectrobot_sim_so101 --robot.cameras="$TACTILE" \
   --dataset.repo_id=local/shake_sort --dataset.root="$WORK/dataset" --dataset.push_to_hub=false \
   --dataset.single_task="Pick up the box, shake it, and put it in the bin for its content" \
   --dataset.num_episodes="$EPISODES" --dataset.episode_time_s=13 --dataset.reset_time_s=1 \
-  --dataset.fps=30 --play_sounds=false
+  --dataset.fps=30 "${LOSSLESS[@]}" --play_sounds=false
 
 # 2. train ACT on it (no backbone download offline)
 lerobot-train --dataset.repo_id=local/shake_sort --dataset.root="$WORK/dataset" --policy.type=act \
@@ -35,7 +38,7 @@ lerobot-rollout --strategy.type=episodic --robot.type=spectrobot_sim_so101 --rob
   --policy.device="$DEVICE" --dataset.repo_id=local/rollout_shake_sort --dataset.root="$WORK/rollout_dataset" \
   --dataset.push_to_hub=false --dataset.single_task="Pick up the box, shake it, and put it in the bin" \
   --dataset.num_episodes="$ROLLOUT_EPISODES" --dataset.episode_time_s="$ROLLOUT_S" --dataset.reset_time_s=0 \
-  --play_sounds=false
+  "${LOSSLESS[@]}" --play_sounds=false
 
 # 4. evaluate it in the gym env (success metrics in eval_info.json, labels for spectrobot-report)
 lerobot-eval --env.type=spectrobot_shake_sort --env.episode_length="$EVAL_STEPS" \
