@@ -1,8 +1,10 @@
 """The training loss curve of a lerobot-train run, from its console log (wandb off): loss, L1 and KL terms.
 
-lerobot-train prints one line every `--log_freq` steps with the step in rounded form (`step:6K`), so the
-k-th line is taken as step k * log_freq.
-Run: .venv/bin/python examples/plot_training_loss.py LOG --log_freq 100 --out loss.png
+lerobot-train prints one line every `--log_freq` steps with the step rounded (`step:6K`); the exact step comes
+from the progress bar just before it (`n/total`) and the run's `'steps': N` in its config dump (a resumed run
+counts `total = N - start`). A log that holds a run and its `--resume=true` continuations (appended) gives one
+curve: where steps repeat (a run that went past its last checkpoint), the later run wins.
+Run: .venv/bin/python examples/plot_training_loss.py LOG --out loss.png
 """
 
 from __future__ import annotations
@@ -17,26 +19,36 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-LINE = re.compile(r"ot_train\.py:\d+ step:\S+ .*?\bloss:([0-9.]+).*?\bl1_loss:([0-9.]+)(?:.*?\bkld_loss:([0-9.]+))?")
+TOKEN = re.compile(
+    r"'steps': (\d+)"  # a run's config dump
+    r"|(\d+)/(\d+) \["  # the progress bar: n/total [
+    r"|ot_train\.py:\d+ step:\S+ .*?\bloss:([0-9.]+).*?\bl1_loss:([0-9.]+)(?:.*?\bkld_loss:([0-9.]+))?")
 
 
-def read_log(path: Path) -> np.ndarray:
-    """(lines, 3) array of loss, l1_loss, kld_loss (NaN where absent), one row per logged step."""
+def read_log(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Steps and a (steps, 3) array of loss, l1_loss, kld_loss (NaN where absent)."""
     text = path.read_text(errors="replace").replace("\r", "\n")
-    rows = [(float(a), float(b), float(c) if c else np.nan) for a, b, c in LINE.findall(text)]
-    if not rows:
-        raise SystemExit(f"{path}: no lerobot-train loss lines found")
-    return np.array(rows)
+    by_step: dict[int, tuple[float, float, float]] = {}
+    run_steps = bar = bar_total = None
+    for m in TOKEN.finditer(text):
+        if m[1]:
+            run_steps = int(m[1])
+        elif m[2]:
+            bar, bar_total = int(m[2]), int(m[3])
+        elif bar is not None and run_steps is not None:
+            by_step[run_steps - bar_total + bar] = (float(m[4]), float(m[5]), float(m[6]) if m[6] else np.nan)
+    if not by_step:
+        raise SystemExit(f"{path}: no lerobot-train loss lines (with their progress bar and config) found")
+    steps = np.array(sorted(by_step))
+    return steps, np.array([by_step[s] for s in steps])
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("log", type=Path)
-    ap.add_argument("--log_freq", type=int, default=100)
     ap.add_argument("--out", type=Path, default=Path("loss.png"))
     args = ap.parse_args()
-    rows = read_log(args.log)
-    steps = args.log_freq * np.arange(1, len(rows) + 1)
+    steps, rows = read_log(args.log)
     fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
     ax.semilogy(steps, rows[:, 0], label="loss (L1 + 10 x KL)", color="black")
     ax.semilogy(steps, rows[:, 1], label="L1 (action chunk)", color="tab:blue", alpha=0.8)

@@ -134,6 +134,21 @@ def test_a_silent_source_makes_read_latest_time_out(camera):
         camera.read_latest(max_age_ms=500)
 
 
+def test_a_starved_frame_clock_is_not_blamed_on_the_device(camera):
+    from spectrobot_lerobot import frame_clock
+
+    camera.connect()
+    frame_clock.leave(camera._fps, camera._tick)  # the clock does not run this camera: as on a starved host
+    try:
+        time.sleep(0.7)
+        with pytest.raises(TimeoutError, match="frame clock has not run for [0-9]+ ms: this process is starved"):
+            camera.read_latest(max_age_ms=500)
+    finally:
+        frame_clock.join(camera._fps, camera._tick)
+    time.sleep(0.2)
+    camera.read_latest()  # the clock runs again: frames are fresh
+
+
 def test_find_cameras_lists_the_simulated_channels():
     found = SpectrobotCamera.find_cameras()
     sims = [f for f in found if f["source"] == "simulated"]

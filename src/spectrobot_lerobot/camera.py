@@ -11,6 +11,7 @@ sample it received, every frame it made and every frame it handed out (sidecar.p
 from __future__ import annotations
 
 import logging
+import os
 import threading
 import time
 from dataclasses import dataclass
@@ -54,6 +55,18 @@ class FrameInfo:
     columns: int = 0  # image columns made so far (>= width: the image shows a full history)
     source_stats: dict[str, Any] | None = None  # the backend's link counters, where it keeps them (Teensy)
     newest_indices: tuple[int, ...] = ()  # per channel shown, the stream index of its newest sample
+
+
+def stale_cause(since_tick_ms: float, fps: float) -> str:
+    """Why no frame is new: the frame clock itself did not run (this process starved of CPU) or it ran and
+    no samples had arrived (the device stopped)."""
+    load = os.getloadavg()[0]
+    if since_tick_ms > 3 * 1e3 / fps:
+        return (f"the camera's frame clock has not run for {since_tick_ms:.0f} ms: this process is starved of "
+                f"CPU (load average {load:.1f} on {os.cpu_count()} cores), not the device; free the CPU or "
+                f"raise the priority of the recording")
+    return (f"the frame clock runs but no samples arrived: the device has stopped delivering samples "
+            f"(load average {load:.1f} on {os.cpu_count()} cores)")
 
 
 class SpectrobotCamera(Camera):
@@ -118,6 +131,7 @@ class SpectrobotCamera(Camera):
             self._source, self._subs = source, subs
             self._frame, self._info, self._consumed, self._error = None, None, 0, None
             self._frames = 0
+            self._last_tick = time.perf_counter()
             self._connected = True
             frame_clock.join(self._fps, self._tick)
             joined = True
@@ -185,6 +199,7 @@ class SpectrobotCamera(Camera):
     def _tick(self) -> None:
         """One frame period: feed what arrived to the frame maker and publish a frame if anything did."""
         assert self._subs and self._maker is not None
+        self._last_tick = time.perf_counter()  # read_latest tells a starved process from a silent device
         arrived = []
         try:
             for sub in self._subs:
@@ -277,10 +292,11 @@ class SpectrobotCamera(Camera):
             raise fresh_error(error)
         if frame is None or info is None:
             raise RuntimeError(f"{self} has not produced a frame yet")
-        age_ms = (time.perf_counter() - info.timestamp) * 1e3
+        now = time.perf_counter()
+        age_ms = (now - info.timestamp) * 1e3
         if age_ms > max_age_ms:
             raise TimeoutError(f"{self}: newest frame is {age_ms:.0f} ms old (max_age_ms={max_age_ms}); "
-                               f"the device has stopped delivering samples")
+                               + stale_cause((now - self._last_tick) * 1e3, self._fps))
         if self._raw is not None:
             self._raw.delivered(info.frame, "read_latest")
         return frame

@@ -6,7 +6,8 @@ import json
 
 import numpy as np
 
-from spectrobot_lerobot.cli.calibrate import main
+from spectrobot_lerobot.cli.calibrate import analyse, main
+from spectrobot_lerobot.dsp.decimate import lowpass
 from spectrobot_lerobot.sources.simulated import NOISE_DENSITY, RESONANCES_HZ
 
 from .conftest import run_main
@@ -57,3 +58,18 @@ def test_calibrate_refuses_bad_settings_with_the_configs_message(tmp_path, capsy
     assert "n_fft=100 is invalid" in capsys.readouterr().err
     assert run_main(main, ["--clip=0.7"]) == 2
     assert "clip=0.7 is invalid" in capsys.readouterr().err
+
+
+def test_calibrate_decimates_as_the_camera_does():
+    # 200 kS/s by 10: the levels are those of the 20 kS/s samples the camera's spectrogram sees
+    from spectrobot_lerobot.cli.calibrate import record
+    from spectrobot_lerobot.config import camera_config
+
+    config = camera_config({"source": {"type": "simulated", "sample_rate": 200_000, "paced": False}, "decimate": 10})
+    x, unit, lost = record(config, 1.0, progress=False)
+    taps = len(lowpass(10))
+    assert lost == 0 and unit == "g" and 20_000 - taps // 10 - 2 <= len(x) <= 20_000 and np.isfinite(x).all()
+    settings = config.spectrogram_settings()
+    assert settings.sample_rate == 20_000
+    result = analyse(x, settings, 1e-4, 0.01, 16)
+    assert result["bands"][-1]["f_high"] <= 10_000 + 1e-6  # the axis is the decimated one

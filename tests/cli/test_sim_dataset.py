@@ -71,3 +71,17 @@ def test_bad_settings_are_refused_with_the_field_named(tmp_path):
     assert result.returncode == 2 and "exists already" in result.stderr
     result = run_script("spectrobot-sim-dataset", f"--root={tmp_path / 'y'}", "--box_spread=2")
     assert result.returncode == 2 and "box_spread=2" in result.stderr
+
+
+def test_the_camera_settings_come_from_a_config_file_too(tmp_path):
+    from spectrobot_lerobot.cli.common import parse_config
+    from spectrobot_lerobot.cli.sim_dataset import SimDatasetConfig
+
+    path = tmp_path / "short_window.yaml"
+    path.write_text(f"root: {tmp_path / 'd'}\nepisodes: 4\ncamera: {{n_fft: 64, height: 112}}\n")
+    cfg = parse_config(SimDatasetConfig, [f"--config_path={path}", "--episodes=8"])  # the command line wins
+    camera = cfg.camera_config()
+    assert (camera.n_fft, camera.height, cfg.episodes) == (64, 112, 8)
+    path.write_text(f"root: {tmp_path / 'e'}\ncamera: {{n_fft: 100}}\n")
+    result = run_script("spectrobot-sim-dataset", f"--config_path={path}")
+    assert result.returncode == 2 and "n_fft=100 is invalid" in result.stderr

@@ -51,6 +51,23 @@ def test_record_writes_tactile_video_and_labels(workdir: Path):
 
 @pytest.mark.slow
 @pytest.mark.timeout(660)
+def test_the_main_jobs_class_figure_draws_from_the_recording(workdir: Path):
+    # scripts/demo.sh's last step (examples/shake_sort_classes.py), on this recording: 2 episodes = 2 classes
+    out = subprocess.run([sys.executable, str(SCRIPT.parent / "shake_sort_classes.py"),
+                          "--root", str(workdir / "dataset"), "--labels", str(workdir / "record_labels.jsonl"),
+                          "--out", str(workdir / "classes.png")],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-3000:]
+    recorded = [line for line in out.stdout.splitlines() if ": episode " in line]
+    assert len(recorded) == 2 and out.stdout.count("not recorded") == 2, out.stdout
+    assert all("grey mean" in line and "max 0" not in line for line in recorded)  # a shake, not a blank frame
+    from PIL import Image
+
+    assert Image.open(workdir / "classes.png").size[0] > 1000
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(660)
 def test_train_rollout_and_eval_outputs(workdir: Path):
     from lerobot.policies.act.modeling_act import ACTPolicy
 

@@ -25,6 +25,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..config import SpectrobotCameraConfig
+from ..dsp.decimate import decimate
 from ..dsp.image import ColumnImager
 from ..dsp.spectrogram import SpectrogramSettings, column_segments, psd_columns
 from ..frames import sample_scaling
@@ -59,12 +60,13 @@ class CalibrateConfig:
 
 # ---- recording -----------------------------------------------------------------------------------
 def record(config: SpectrobotCameraConfig, seconds: float, progress: bool = True) -> tuple[np.ndarray, str, int]:
-    """`seconds` of samples from the camera's source and channel, converted as the camera converts them:
-    (samples, NaN where lost; unit; lost sample count)."""
+    """`seconds` of samples from the camera's source and channel, converted and decimated as the camera
+    does it: (samples at the spectrogram's rate, NaN where lost; unit; lost source samples). With several
+    `channels` the first one (the image's R plane) is calibrated."""
     want = int(round(seconds * config.sample_rate))
     source = acquire_source(config.source.spec(), config.source.source_class())
     try:
-        sub = source.subscribe(config.source.channel, config.source.channel_options(), max_seconds=seconds + 5.0)
+        sub = source.subscribe(config.channel_list[0], config.source.channel_options(), max_seconds=seconds + 5.0)
         try:
             check_rate(sub, config.sample_rate, source.name)
             blocks = _collect(sub, source.name, want, progress)
@@ -80,7 +82,11 @@ def record(config: SpectrobotCameraConfig, seconds: float, progress: bool = True
         if lo < want:
             x[lo:hi] = b.data[: hi - lo]
     lost = int(np.isnan(x).sum())
-    return (x if scale is None else x / scale), unit, lost
+    if scale is not None:
+        x = x / scale
+    if config.decimate > 1:  # the camera's own decimator: the levels are what its pixels see
+        x = decimate(x, config.decimate)[0]  # a NaN (lost) input makes NaN outputs, never bridged
+    return x, unit, lost
 
 
 def _collect(sub: Subscription, name: str, want: int, progress: bool) -> list[SampleBlock]:

@@ -37,7 +37,7 @@ TASK = "Pick up the box, shake it, and put it in the bin for its content"
 
 
 def sim_camera(tactile: dict | None) -> SpectrobotCameraConfig:
-    """The simulated gripper's camera config from `--env.tactile`-style settings (source: sim_world)."""
+    """The simulated gripper's camera config from `--env.tactile`-style settings (source: {type: sim_world})."""
     camera = camera_config(tactile, default_source="sim_world")
     if camera.source.type != "sim_world":
         raise ValueError(f"Invalid spectrobot camera config: source.type={camera.source.type!r} is invalid here: "

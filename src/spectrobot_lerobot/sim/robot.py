@@ -1,7 +1,7 @@
 """`--robot.type=spectrobot_sim_so101`: the simulated SO-101 as a LeRobot Robot.
 
 Six `<joint>.pos` features as on the real SO-101, a rendered `top` camera, and whatever `cameras` are
-configured (the tactile one: `{tactile: {type: spectrobot, source: sim_world}}`).
+configured (the tactile one: `{tactile: {type: spectrobot, source: {type: sim_world}}}`).
 
 Episodes. The robot cannot see LeRobot's episodes, so it infers them from the control loop: a new box is
 put on the table at the first observation after `connect()`, and at the first observation that comes more
@@ -33,6 +33,7 @@ from lerobot.robots.robot import Robot
 
 from ..episodes import write_episode
 from ..errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
+from ..sources.base import DEFAULT_SAMPLE_RATE
 from .world import JOINTS, World, drop_world, get_world
 
 log = logging.getLogger(__name__)
@@ -43,9 +44,9 @@ MIN_EPISODE_STEPS = 2  # observation -> action steps that make a box an episode
 @dataclass(kw_only=True)
 class SpectrobotSimSO101Config(RobotConfig):
     cameras: dict[str, CameraConfig] = field(default_factory=dict)
-    world: str = "default"  # tactile cameras with source: sim_world and connection: <world> hear this world
+    world: str = "default"  # tactile cameras with source: {type: sim_world, world: <world>} hear this world
     seed: int = 0
-    sample_rate: float = 20_000.0  # the gripper sensor's rate; the tactile camera must use the same
+    sample_rate: float = DEFAULT_SAMPLE_RATE  # the gripper sensor's rate; the tactile camera must use the same
     box_spread: float = 1.0  # where boxes appear: 1 anywhere in their area, 0 always at its centre
     top_height: int = 96
     top_width: int = 128

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from ..sources.base import DEFAULT_SAMPLE_RATE
 from .vibration import CONTENTS, Rattle, SensorSynth
 
 JOINTS = ("shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll", "gripper")
@@ -106,7 +107,8 @@ class Episode:
 class World:
     """Thread-safe: the robot, the expert, the tactile source and the env may use it from any thread."""
 
-    def __init__(self, seed: int = 0, sample_rate: float = 20_000.0, box_spread: float = 1.0, stream: int = 0) -> None:
+    def __init__(self, seed: int = 0, sample_rate: float = DEFAULT_SAMPLE_RATE, box_spread: float = 1.0,
+                 stream: int = 0) -> None:
         """`stream` picks the sensor's noise realisation: the env makes a world per episode and gives each
         its own, so no two episodes share a noise waveform (a real-time world just keeps running)."""
         if not 0.0 <= box_spread <= 1.0:
@@ -309,7 +311,7 @@ _worlds: dict[str, World] = {}
 _worlds_lock = threading.Lock()
 
 
-def get_world(name: str = "default", seed: int = 0, sample_rate: float = 20_000.0,
+def get_world(name: str = "default", seed: int = 0, sample_rate: float = DEFAULT_SAMPLE_RATE,
               box_spread: float = 1.0, stream: int = 0) -> World:
     """The named world, created on first use; later users must agree on its sensor rate."""
     with _worlds_lock:

@@ -75,7 +75,7 @@ def _sdk() -> Any:
         import opendaq
     except ImportError as exc:
         raise OpenDAQMissingError(
-            "source='opendaq' needs the openDAQ SDK: pip install 'lerobot_camera_spectrobot[opendaq]'"
+            "source: {type: opendaq} needs the openDAQ SDK: pip install 'lerobot_camera_spectrobot[opendaq]'"
         ) from exc
     return opendaq
 

@@ -56,7 +56,7 @@ def _serial_module() -> Any:
     try:
         import serial
     except ImportError as exc:
-        raise SourceConnectionError(f"source='teensy' needs pyserial: {INSTALL_HINT}") from exc
+        raise SourceConnectionError(f"source: {type: teensy} needs pyserial: {INSTALL_HINT}") from exc
     return serial
 
 
