@@ -83,6 +83,7 @@ class SpectrobotCamera(Camera):
         self._source: Source | None = None
         self._subs: list[Subscription] = []
         self._raw: RawRecorder | None = None
+        self._listener: Any = None  # cli.listen.Listener while `listen` plays the source
         self._connected = False
         self._fps = float(config.fps)
         self._cond = threading.Condition()
@@ -142,7 +143,13 @@ class SpectrobotCamera(Camera):
                 self._wait_for_history()
                 if self.config.warmup_s:
                     time.sleep(self.config.warmup_s)
+            if self.config.listen is not None:  # on the camera's shared connection: no second one
+                from .cli.listen import Listener
+
+                self._listener = Listener(self.config.listen_config())
+                self._listener.start()
         except BaseException:
+            self._listener = None
             self._connected = False
             if joined:
                 frame_clock.leave(self._fps, self._tick)
@@ -183,6 +190,9 @@ class SpectrobotCamera(Camera):
     def disconnect(self) -> None:
         if not self.is_connected:
             raise DeviceNotConnectedError(f"{self} is not connected")
+        if self._listener is not None:
+            self._listener.stop()
+            self._listener = None
         frame_clock.leave(self._fps, self._tick)
         self._connected = False
         with self._cond:

@@ -64,6 +64,9 @@ class SpectrobotCameraConfig(CameraConfig):
     warmup_s: float = 0.0  # extra time connect() waits after the first full frame
     blank: bool = False  # ablation: connect and stream as usual, but every frame is a constant image
     blank_level: int = 0  # the blank image's grey level, 0..255
+    # play the source to an audio output while the camera streams (spectrobot-listen's settings, e.g.
+    # {output: default, gain_db: 20}): the teleoperator hears the sensor inside lerobot-record itself
+    listen: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         problems: list[str] = []
@@ -86,6 +89,8 @@ class SpectrobotCameraConfig(CameraConfig):
         problems += self._sensor_problems()
         if not problems:
             problems += settings_problems(self._spectrogram_values())
+        if not problems:
+            problems += self._listen_problems()
         if problems:
             raise ValueError("Invalid spectrobot camera config: " + "; ".join(problems))
 
@@ -99,6 +104,31 @@ class SpectrobotCameraConfig(CameraConfig):
         """The rate the spectrogram sees (S/s): the source's, divided by `decimate`."""
         decimate = self.decimate if isinstance(self.decimate, int) and self.decimate >= 1 else 1
         return float(self.source.sample_rate) / decimate
+
+    def listen_config(self) -> Any:
+        """The `listen` settings as a `ListenConfig` for this camera (None when not listening)."""
+        if self.listen is None:
+            return None
+        from .cli.listen import ListenConfig  # the audio chain is needed only by cameras that play
+
+        return ListenConfig(camera=self, **self.listen)
+
+    def _listen_problems(self) -> list[str]:
+        if self.listen is None:
+            return []
+        from .cli.listen import LISTEN_FIELDS
+
+        if not isinstance(self.listen, Mapping):
+            return [f"listen={self.listen!r} is invalid: give a mapping of {', '.join(LISTEN_FIELDS)}, e.g. "
+                    "{output: default, gain_db: 20}"]
+        unknown = sorted(set(map(str, self.listen)) - set(LISTEN_FIELDS))
+        if unknown:
+            return [f"listen: {', '.join(unknown)} unknown; allowed: {', '.join(LISTEN_FIELDS)}"]
+        try:
+            self.listen_config()
+        except (ValueError, TypeError) as exc:
+            return [f"listen: {str(exc).removeprefix('Invalid listen settings: ')}"]
+        return []
 
     @property
     def channel_list(self) -> list[int | str]:

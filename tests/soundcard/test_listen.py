@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 from conftest import AlsaHome, tone_modules
@@ -154,3 +156,33 @@ def test_the_listener_shares_the_cameras_connection(rig):
         cam.read()  # the camera goes on
     finally:
         cam.disconnect()
+
+
+def test_a_camera_with_listen_plays_its_own_source_inside_the_recording(rig):
+    # the teleoperator hears the sensor from inside lerobot-record: the camera's `listen` setting, parsed from
+    # the mapping --robot.cameras gives, on the camera's own connection
+    from spectrobot_lerobot.config import camera_config
+
+    cfg = camera_config({"type": "spectrobot", "n_fft": 512,
+                         "source": {"type": "soundcard", "device": "card", "sample_rate": SOURCE_RATE},
+                         "listen": {"output": "speaker", "band_low": BAND[0], "band_high": BAND[1],
+                                    "shift_hz": SHIFT, "gain_db": -6}})
+    cam = SpectrobotCamera(cfg)
+    cam.connect(warmup=False)
+    try:
+        assert open_sources() == {("soundcard", "card"): 2}  # camera + its listener: one device connection
+        t_end = time.monotonic() + 5.0
+        while time.monotonic() < t_end:
+            cam.read()
+        assert cam._listener.error is None and cam._listener.stats["underflows"] == 0
+    finally:
+        cam.disconnect()
+    assert not open_sources() and cam._listener is None
+    _check_played(rig.played, 5.0, 0.5 * 10 ** (-6 / 20))
+
+
+def test_bad_listen_settings_in_a_camera_are_refused_at_configuration():
+    with pytest.raises(ValueError, match="listen: gain_db=200 is invalid"):
+        SpectrobotCameraConfig(listen={"gain_db": 200})
+    with pytest.raises(ValueError, match="listen: volume unknown; allowed: output, output_rate"):
+        SpectrobotCameraConfig(listen={"volume": 3})

@@ -115,6 +115,11 @@ class ListenConfig:
         return problems
 
 
+# what a camera's `listen` mapping may set: everything but the camera itself and the tool's run time
+LISTEN_FIELDS = ("output", "output_rate", "output_channels", "gain_db", "band_low", "band_high", "shift_hz",
+                 "latency_s")
+
+
 # ---- the streaming signal chain (pure numerics) -------------------------------------------------------------
 class StreamingResampler:
     """Rational resampling by up/down with a polyphase FIR, block by block: the output of any split equals
