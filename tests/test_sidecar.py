@@ -20,7 +20,7 @@ from spectrobot_lerobot.replay import SessionRenderer, deliveries
 from spectrobot_lerobot.sidecar import FLUSH_S, read_session, read_sessions
 from spectrobot_lerobot.sim.world import drop_world, get_world
 from spectrobot_lerobot.sim.world_source import SimWorldSourceConfig
-from spectrobot_lerobot.sources.simulated import SimulatedSignal
+from spectrobot_lerobot.sources.simulated import SimulatedSignal, SimulatedSourceConfig
 
 
 def test_every_sample_frame_and_delivery_is_kept_and_replays_byte_for_byte(tmp_path):
@@ -129,3 +129,27 @@ def test_read_session_refuses_a_folder_that_is_no_sidecar(tmp_path):
         assert "not a spectrobot raw sidecar" in str(exc)
     else:
         raise AssertionError("accepted a foreign folder")
+
+
+def test_a_three_channel_camera_keeps_each_channel_and_replays_its_rgb_frames_with_decimation(tmp_path):
+    config = SpectrobotCameraConfig(raw_dir=tmp_path, width=48, channels=[0, 3, 5], decimate=2,
+                                    source=SimulatedSourceConfig(sample_rate=40_000))
+    cam = SpectrobotCamera(config)
+    cam.connect()
+    delivered = []
+    try:
+        for _ in range(10):
+            delivered.append(cam.read())
+    finally:
+        cam.disconnect()
+    (session,) = read_sessions(tmp_path)
+    for k, channel in enumerate([0, 3, 5]):  # one ch<k> per image plane, each sample its channel's
+        x, first = session.samples(k)
+        np.testing.assert_array_equal(x, SimulatedSignal(0, 40_000).generate(channel, first, len(x)))
+    renderer = SessionRenderer(session, session.config())
+    assert session.config().channels == [0, 3, 5] and session.config().decimate == 2
+    planes_differ = False
+    for d, frame in zip(deliveries([session]), delivered, strict=True):
+        np.testing.assert_array_equal(renderer.image(d.newest), frame)  # R, G, B made again, decimated
+        planes_differ |= not np.array_equal(frame[..., 0], frame[..., 1])
+    assert planes_differ  # three channels, not one copied
