@@ -48,6 +48,28 @@ def test_a_shifted_band_keeps_its_tone_level_and_lands_shift_hz_lower():
     assert son.clipped == 0
 
 
+@pytest.mark.parametrize("divide", [2, 5, 8])
+def test_frequency_division_plays_every_tone_at_its_frequency_over_divide_at_its_level(divide):
+    rate = 200_000
+    t = np.arange(rate) / rate
+    for tone in (30_000, 60_000, 90_000):
+        x = 0.5 * np.sin(2 * np.pi * tone * t)
+        son = Sonifier(rate, OUT_RATE, (20_000, 100_000 if divide > 4 else 40_000), gain_db=0.0, divide=divide)
+        y = np.concatenate([son.process(part) for part in np.array_split(x, 37)])
+        whole = Sonifier(rate, OUT_RATE, (20_000, 100_000 if divide > 4 else 40_000), divide=divide).process(x)
+        np.testing.assert_allclose(y, whole, atol=1e-12)  # block splits are inaudible
+        steady = y[OUT_RATE // 4:-OUT_RATE // 20]  # past the fade-in: one FRAME of synthesis overlap
+        level = np.sqrt(np.mean(steady ** 2))
+        if divide <= 4 and tone > 40_000:  # outside the band: cut, not folded in
+            assert level < 1e-3 * 0.5
+            continue
+        assert _peak_hz(steady, OUT_RATE) == pytest.approx(tone / divide, abs=2)
+        assert level == pytest.approx(0.5 / np.sqrt(2), rel=0.03)
+        windows = steady[:len(steady) // 240 * 240].reshape(-1, 240)  # 5 ms: no warble, no dropout
+        rms = np.sqrt(np.mean(windows ** 2, axis=1))
+        assert rms.min() > 0.9 * level and rms.max() < 1.1 * level
+
+
 @pytest.mark.parametrize(("changes", "names"), [
     ({"shift_hz": 5_000}, ["shift_hz=5000", "above half the band's width, 10000"]),
     ({"shift_hz": 26_000}, ["shift_hz=26000", "at most band_low"]),
@@ -56,6 +78,10 @@ def test_a_shifted_band_keeps_its_tone_level_and_lands_shift_hz_lower():
     ({"band_low": 50_000}, ["band_low=50000", "below band_high"]),
     ({"gain_db": 200}, ["gain_db=200", "-80 to 80 dB"]),
     ({"output": " "}, ["output=' '"]),
+    ({"divide": 2}, ["shift_hz=24000 and divide=2", "use one"]),
+    ({"divide": 0, "shift_hz": 0}, ["divide=0", "1 to 16"]),
+    ({"divide": 2.5, "shift_hz": 0}, ["divide=2.5"]),
+    ({"divide": 2, "shift_hz": 0, "band_high": 90_000}, ["band_high=90000 with divide=2", "raise divide to 5"]),
 ])
 def test_bad_listen_settings_name_the_field(changes, names):
     fields = {"camera": SpectrobotCameraConfig(source=SoundcardSourceConfig(sample_rate=SOURCE_RATE)),
@@ -124,6 +150,21 @@ def test_listen_plays_the_shifted_tone_into_an_alsa_file_sink(rig, capsys):
     assert "0 lost samples played as silence, 0 output underflows, 0 clipped" in out.out
     _check_played(rig.played, 4.0, 0.5 * 10 ** (-6 / 20))
     assert not open_sources()
+
+
+def test_listen_divides_the_tone_into_an_alsa_file_sink(rig, capsys):
+    args = [a for a in ARGS if not a.startswith(("--shift_hz", "--band_high"))]
+    with pytest.raises(SystemExit) as exit_:
+        main([*args, "--band_high=43000", "--divide=2", "--seconds=4"])
+    out = capsys.readouterr()
+    assert exit_.value.code == 0, out.err
+    assert "divided by 2" in out.out and "0 output underflows, 0 clipped" in out.out
+    y = np.fromfile(rig.played, "<f4").reshape(-1, 2)[:, 0].astype(np.float64)
+    sound = np.flatnonzero(np.abs(y) > 0.01)
+    steady = y[sound[0] + OUT_RATE // 10:sound[-1] - OUT_RATE // 10]
+    assert len(steady) >= 2.0 * OUT_RATE
+    assert _peak_hz(steady, OUT_RATE) == pytest.approx(TONE_HZ / 2, abs=2)
+    assert np.sqrt(np.mean(steady ** 2)) == pytest.approx(0.5 / np.sqrt(2), rel=0.05)
 
 
 @pytest.mark.slow

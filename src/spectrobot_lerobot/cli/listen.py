@@ -19,6 +19,7 @@ of their length (up to `MAX_FILL_S`), so the sound stays in time with the robot.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from dataclasses import dataclass, field
@@ -38,6 +39,7 @@ PROG = "spectrobot-listen"
 log = logging.getLogger(__name__)
 
 MAX_GAIN_DB = 80.0
+MAX_DIVIDE = 16
 MAX_FILL_S = 1.0  # a longer gap restarts the filters instead of playing that much silence
 BANDPASS_ORDER = 4  # per edge (Butterworth): 24 dB/octave
 ANTIALIAS_ORDER = 8  # elliptic, 0.1 dB ripple, STOPBAND_DB down: the decimation's low-pass
@@ -58,6 +60,7 @@ class ListenConfig:
     band_low: float | None = None  # Hz, lower band edge; None: the camera's f_min (0: no high-pass)
     band_high: float | None = None  # Hz, upper band edge; None: the camera's band top, or what the output carries
     shift_hz: float = 0.0  # Hz: the band moves down by this much (heterodyne); 0: played as it is
+    divide: int = 1  # every frequency divided by this (frequency division: 20-100 kHz / 5 = 4-20 kHz); 1: off
     latency_s: float = 0.2  # output buffer: a longer one survives a busier machine, a shorter one lags less
     seconds: float | None = None  # stop after this long; None: until Ctrl-C
 
@@ -73,7 +76,8 @@ class ListenConfig:
         if self.band_high is not None:
             return low, float(self.band_high)
         # by default the whole camera band, cut where the output cannot carry it (a 48 kS/s card into 48 kS/s)
-        carried = AUDIBLE_FRACTION * float(self.output_rate) + float(self.shift_hz)
+        divide = self.divide if isinstance(self.divide, int) and self.divide >= 1 else 1
+        carried = AUDIBLE_FRACTION * float(self.output_rate) * divide + float(self.shift_hz)
         return low, min(float(settings.band_max), carried)
 
     def problems(self) -> list[str]:
@@ -84,7 +88,11 @@ class ListenConfig:
             number_problem("latency_s", self.latency_s, 0.01, 5.0, unit="s"),
             None if self.seconds is None else number_problem("seconds", self.seconds, 0, low_open=True, unit="s"),
             number_problem("shift_hz", self.shift_hz, 0, unit="Hz"),
+            number_problem("divide", self.divide, 1, MAX_DIVIDE, integer=True),
         ) if msg is not None]
+        if not problems and self.divide > 1 and self.shift_hz:
+            problems.append(f"shift_hz={self.shift_hz:g} and divide={self.divide} are invalid together: use one "
+                            "of them (shift moves a slice of the band, divide compresses the whole band)")
         if not isinstance(self.output, str | int) or not str(self.output).strip():
             problems.append(f"output={self.output!r} is invalid: give the output device's index, name or a unique "
                             "part of it, or 'default'")
@@ -106,6 +114,13 @@ class ListenConfig:
                 f"band would fold over 0 Hz) and above half the band's width, {(high - low) / 2:g} Hz (the mixing "
                 "image would land in the band); narrow the band or move the shift")
         top = AUDIBLE_FRACTION * float(self.output_rate)
+        if self.divide > 1:
+            if high / self.divide > top:
+                problems.append(
+                    f"band_high={high:g} with divide={self.divide} plays up to {high / self.divide:g} Hz, above what "
+                    f"output_rate={self.output_rate:g} carries ({top:g} Hz): raise divide to "
+                    f"{math.ceil(high / top)} or lower band_high")
+            return problems
         if high - shift > top:
             problems.append(
                 f"band_high={high:g} with shift_hz={shift:g} plays up to {high - shift:g} Hz, above what "
@@ -117,7 +132,7 @@ class ListenConfig:
 
 # what a camera's `listen` mapping may set: everything but the camera itself and the tool's run time
 LISTEN_FIELDS = ("output", "output_rate", "output_channels", "gain_db", "band_low", "band_high", "shift_hz",
-                 "latency_s")
+                 "divide", "latency_s")
 
 
 # ---- the streaming signal chain (pure numerics) -------------------------------------------------------------
@@ -176,6 +191,53 @@ def resampler_for(rate_in: float, rate_out: float, cutoff_hz: float) -> Streamin
     return StreamingResampler(up, down, taps)
 
 
+class FrequencyDivider:
+    """Every frequency divided by `factor`, in real time (a bat detector's frequency division, done with a
+    phase vocoder instead of zero crossings, so levels and spectra survive): the stream is compressed in
+    time by `factor` (analysis hop = factor x synthesis hop, each bin's phase advanced at its measured
+    frequency) and the result is read at rate / factor, which restores the duration. A 20-100 kHz band at
+    200 kS/s divided by 5 plays as 4-20 kHz. Input at `rate`; output at `rate / factor`, `FRAME` samples late."""
+
+    FRAME = 4096  # analysis window (Hann): 20 ms at 200 kS/s, 49 Hz bins
+
+    def __init__(self, factor: int) -> None:
+        self.factor = int(factor)
+        # the analysis hop at most FRAME/4: a Hann main lobe's bins (+-2) then measure one tone's frequency
+        # without phase wrapping; the synthesis hop is factor times shorter (overlap >= 4 x factor)
+        self.hop_out = max(1, self.FRAME // (4 * self.factor))
+        self.hop_in = self.factor * self.hop_out
+        self._window = np.hanning(self.FRAME + 1)[:-1]  # periodic Hann
+        self._norm = np.sum(self._window ** 2) / self.hop_out  # the overlap-added Hann^2 (ripple < 1e-6)
+        self._omega = 2 * np.pi * np.arange(self.FRAME // 2 + 1) / self.FRAME  # bin centres, rad/sample
+        self.reset()
+
+    def reset(self) -> None:
+        self._in = np.empty(0)
+        self._prev_phase: np.ndarray | None = None
+        self._phase = np.zeros(self.FRAME // 2 + 1)
+        self._ola = np.zeros(self.FRAME)
+
+    def process(self, x: np.ndarray) -> np.ndarray:
+        self._in = np.concatenate([self._in, np.asarray(x, dtype=np.float64)])
+        outs = []
+        while len(self._in) >= self.FRAME:
+            spectrum = np.fft.rfft(self._window * self._in[:self.FRAME])
+            magnitude, phase = np.abs(spectrum), np.angle(spectrum)
+            if self._prev_phase is None:
+                self._phase = phase.copy()
+            else:  # each bin's true frequency from its phase advance over one analysis hop
+                deviation = phase - self._prev_phase - self._omega * self.hop_in
+                deviation -= 2 * np.pi * np.round(deviation / (2 * np.pi))
+                self._phase += (self._omega + deviation / self.hop_in) * self.hop_out
+            self._prev_phase = phase
+            frame = np.fft.irfft(magnitude * np.exp(1j * self._phase), self.FRAME) * self._window / self._norm
+            self._ola += frame
+            outs.append(self._ola[:self.hop_out].copy())
+            self._ola = np.concatenate([self._ola[self.hop_out:], np.zeros(self.hop_out)])
+            self._in = self._in[self.hop_in:]
+        return np.concatenate(outs) if outs else np.empty(0)
+
+
 class Sonifier:
     """Band-pass, shift down, decimate, resample, gain: one tactile block in, its audio out, all state kept.
 
@@ -187,12 +249,13 @@ class Sonifier:
     """
 
     def __init__(self, rate_in: float, rate_out: float, band: tuple[float, float], shift_hz: float = 0.0,
-                 gain_db: float = 0.0) -> None:
+                 gain_db: float = 0.0, divide: int = 1) -> None:
         self.rate_in, self.rate_out = float(rate_in), float(rate_out)
         low, high = band
         self.shift = float(shift_hz)
         self.gain = 10.0 ** (gain_db / 20.0)
         nyquist = self.rate_in / 2.0
+        self._divider = FrequencyDivider(divide) if divide > 1 else None
         if low > 0 and high < nyquist:
             self._band = signal.butter(BANDPASS_ORDER, [low, high], "bandpass", fs=self.rate_in, output="sos")
         elif low > 0:
@@ -201,13 +264,15 @@ class Sonifier:
             self._band = signal.butter(BANDPASS_ORDER, high, "lowpass", fs=self.rate_in, output="sos")
         else:
             self._band = None  # the whole band: nothing to cut
-        top = min(high - self.shift, AUDIBLE_FRACTION * self.rate_out)
-        self.decimation = max(1, int(self.rate_in // self.rate_out))
+        # after a divider the chain runs at rate_in / divide, on the divided band
+        rate = self.rate_in / divide
+        top = min((high - self.shift) / divide, AUDIBLE_FRACTION * self.rate_out)
+        self.decimation = max(1, int(rate // self.rate_out))
         self._antialias = None
         if self.decimation > 1 or self.shift:
-            edge = min(top, 0.9 * nyquist / self.decimation)
-            self._antialias = signal.ellip(ANTIALIAS_ORDER, 0.1, STOPBAND_DB, edge, fs=self.rate_in, output="sos")
-        self._resampler = resampler_for(self.rate_in / self.decimation, self.rate_out, top)
+            edge = min(top, 0.9 * (rate / 2.0) / self.decimation)
+            self._antialias = signal.ellip(ANTIALIAS_ORDER, 0.1, STOPBAND_DB, edge, fs=rate, output="sos")
+        self._resampler = resampler_for(rate / self.decimation, self.rate_out, top)
         self.clipped = 0
         self.reset()
 
@@ -215,6 +280,8 @@ class Sonifier:
         self._zi = {name: None if sos is None else np.zeros((sos.shape[0], 2))
                     for name, sos in (("band", self._band), ("antialias", self._antialias))}
         self._resampler.reset()
+        if self._divider is not None:
+            self._divider.reset()
         self._n = 0  # input samples since the last reset: the mixer's phase
         self._skip = 0  # samples to skip before the next one the decimation keeps
 
@@ -230,6 +297,10 @@ class Sonifier:
             cycles = np.mod((self._n + np.arange(len(x))) * (self.shift / self.rate_in), 1.0)
             x = 2.0 * x * np.cos(2 * np.pi * cycles)  # x2: the lower sideband keeps the band's level
         self._n += len(x)
+        if self._divider is not None:
+            x = self._divider.process(x)
+            if not len(x):  # the divider emits whole synthesis hops only
+                return np.empty(0)
         x = self._filter("antialias", self._antialias, x)
         if self.decimation > 1:
             kept = x[self._skip::self.decimation]
@@ -250,7 +321,8 @@ class Listener:
     def __init__(self, cfg: ListenConfig) -> None:
         self.cfg = cfg
         self.camera = cfg.camera
-        self.sonifier = Sonifier(self.camera.sample_rate, cfg.output_rate, cfg.band, cfg.shift_hz, cfg.gain_db)
+        self.sonifier = Sonifier(self.camera.sample_rate, cfg.output_rate, cfg.band, cfg.shift_hz, cfg.gain_db,
+                                 cfg.divide)
         self.played = 0  # output frames written
         self.filled = 0  # source samples lost on the way, played as silence
         self.restarts = 0  # gaps too long to fill: the filters started afresh
@@ -373,7 +445,8 @@ def main(argv: list[str] | None = None) -> None:
         low, high = cfg.band
         print(f"{PROG}: playing {cfg.camera.source.type} {cfg.camera.source.spec().address!r} channel "
               f"{cfg.camera.source.channel!r}, {low:g}-{high:g} Hz"
-              f"{f' shifted down {cfg.shift_hz:g} Hz' if cfg.shift_hz else ''}, gain {cfg.gain_db:+g} dB, to "
+              f"{f' shifted down {cfg.shift_hz:g} Hz' if cfg.shift_hz else ''}"
+              f"{f' divided by {cfg.divide}' if cfg.divide > 1 else ''}, gain {cfg.gain_db:+g} dB, to "
               f"{cfg.output!r} at {cfg.output_rate:g} S/s; Ctrl-C stops", flush=True)
         try:
             listener.wait(cfg.seconds)
