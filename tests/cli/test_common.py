@@ -106,3 +106,18 @@ def test_a_dataset_whose_video_lost_a_frame_is_refused_naming_the_camera(tmp_pat
         dst.mux(stream.encode())
     with pytest.raises(CliError, match=r"observation.images.tactile videos hold 9 frames for 10 dataset frames"):
         check_video_frames(tmp_path / "ds")
+
+
+@pytest.mark.parametrize(("module", "option"), [
+    ("find", "--types"), ("view", "--camera.n_fft"), ("calibrate", "--clip"), ("report", "--confidence"),
+    ("sim_dataset", "--episodes"), ("listen", "--divide"), ("render", "--sample_rate"), ("rerender", "--raw_dir"),
+    ("saliency", "--band_hz"),
+])
+def test_every_tool_explains_itself_with_help(module, option, capsys):
+    import importlib
+
+    main = importlib.import_module(f"spectrobot_lerobot.cli.{module}").main
+    with pytest.raises(SystemExit) as exit_:
+        main(["--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert exit_.value.code == 0 and option in out and "(default:" in out.replace("(default ", "(default:"), out[:500]
