@@ -101,6 +101,18 @@ def test_the_same_counts_in_other_episodes_do_not_agree(tmp_path, capsys):
     assert "success differs in episode(s) 0, 1" in capsys.readouterr().out
 
 
+def test_held_out_episodes_are_matched_to_eval_info_by_their_seeds(tmp_path, capsys):
+    # lerobot-eval --seed=2000 with --env.seed_base=1000: the env numbers them 1000, 1001; eval_info 0, 1
+    write_episode(tmp_path, 1001, "7_nuts", None, seed=2001)
+    write_episode(tmp_path, 1000, "empty", "empty", seed=2000)
+    (tmp_path / "eval_info.json").write_text(json.dumps({"per_task": [{"metrics": {"successes": [True, False]}}]}))
+    assert run_main(main, [str(tmp_path), "--out", str(tmp_path)]) == 0
+    assert "labels disagree" not in capsys.readouterr().out
+    (tmp_path / "eval_info.json").write_text(json.dumps({"per_task": [{"metrics": {"successes": [False, True]}}]}))
+    assert run_main(main, [str(tmp_path), "--out", str(tmp_path)]) == 0
+    assert "success differs in episode(s) 0, 1" in capsys.readouterr().out
+
+
 def test_no_labels_is_a_usage_error(tmp_path, capsys):
     assert run_main(main, [str(tmp_path)]) == 2
     assert f"no {EPISODES_FILENAME}" in capsys.readouterr().err

@@ -105,3 +105,29 @@ def test_env_frames_equal_the_recording_cameras_frames(tactile):
         camera.disconnect()
         drop_world("env-vs-camera")
         env.close()
+
+
+def test_the_handover_ablation_gives_the_policy_the_arm_only_from_the_handover_on():
+    from spectrobot_lerobot.sim.expert import Plan
+
+    def run(policy, handover_s):
+        env = ShakeSortEnv(box_spread=0, handover_s=handover_s, tactile={"width": 32})
+        env.reset(seed=3)
+        joints, info = [], {}
+        for _ in range(360):
+            obs, _, terminated, _, info = env.step(policy(env))
+            joints.append(obs["agent_pos"])
+            if terminated:
+                break
+        return np.array(joints), info
+
+    expert = lambda env: expert_action(env.episode, env.world.time, 0)  # noqa: E731
+    frozen = lambda env: np.zeros(6)  # noqa: E731 - a policy that never moves toward any bin
+    reference, done = run(expert, None)
+    handed, info = run(frozen, 0.5)
+    handover = int(np.ceil((Plan.draw(0, 3).decision - 0.5) * 30))
+    np.testing.assert_array_equal(handed[:handover - 1], reference[:handover - 1])  # the expert's arm until then
+    assert np.abs(handed[handover + 15] - reference[handover + 15]).max() > 10  # the policy's from then on
+    assert done["is_success"] and not info["is_success"]
+    with pytest.raises(ValueError, match="handover_s=-1 is invalid"):
+        ShakeSortEnvConfig(handover_s=-1)

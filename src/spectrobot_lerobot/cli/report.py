@@ -97,7 +97,14 @@ def cross_check(file: Path, labels: list[EpisodeLabel]) -> dict[str, Any] | None
         return {"eval_info": str(path), "agrees": False, "problem": f"unreadable: {exc}"}
     if successes is None:
         return {"eval_info": str(path), "agrees": False, "problem": "no per-episode successes in it"}
-    by_episode = {e.episode: e for e in labels}
+    # eval_info numbers its episodes 0, 1, ... in reset-seed order (seeds --seed, --seed + 1, ...); labels with
+    # seeds are matched on those, so an env numbering its episodes otherwise (--env.seed_base) still lines up
+    seeds = [e.seed for e in labels]
+    if labels and all(s is not None for s in seeds):
+        first = min(s for s in seeds if s is not None)
+        by_episode = {int(e.seed) - first: e for e in labels}  # type: ignore[arg-type]
+    else:
+        by_episode = {e.episode: e for e in labels}
     missing = sorted(set(successes) - set(by_episode))
     extra = sorted(set(by_episode) - set(successes))
     disagree = sorted(i for i in set(successes) & set(by_episode) if successes[i] != by_episode[i].success)

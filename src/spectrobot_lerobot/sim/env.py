@@ -12,6 +12,12 @@ Episodes are numbered as lerobot-eval numbers them: its reset seeds are `seed, s
 the `--seed` you give lerobot-eval; a seed below `seed_base` is itself the episode number). The box's
 content and pose follow from that number. Labels carry the seed too, which `spectrobot-report` matches
 against eval_info.json.
+
+`handover_s` (off by default) is an ablation that isolates the tactile decision: the expert (the
+demonstrator of `expert_seed`, as in the dataset) drives the arm until `handover_s` before its carry would
+start, and the policy's actions drive it from then on: the bin is the policy's choice, made from what the
+tactile image holds at the handover, and so is everything after it. The policy is queried at every step
+either way (lerobot-eval does not know); only which actions reach the arm changes.
 """
 
 from __future__ import annotations
@@ -26,9 +32,11 @@ from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
+from ..checks import number_problem
 from ..config import SpectrobotCameraConfig, camera_config
 from ..episodes import write_episode
 from ..frames import FrameMaker
+from .expert import Plan, expert_action
 from .world import JOINTS, World
 
 GYM_ID = "gym_spectrobot_shake_sort/ShakeSort-v0"
@@ -50,7 +58,8 @@ class ShakeSortEnv(gym.Env):
 
     def __init__(self, fps: int = 30, world_seed: int = 0, tactile: dict | None = None, top_height: int = 96,
                  top_width: int = 128, labels_path: str | None = None, episode_length: int | None = None,
-                 render_mode: str = "rgb_array", seed_base: int = EVAL_SEED, box_spread: float = 1.0) -> None:
+                 render_mode: str = "rgb_array", seed_base: int = EVAL_SEED, box_spread: float = 1.0,
+                 handover_s: float | None = None, expert_seed: int = 0) -> None:
         self.fps = int(fps)
         self.episode_length = episode_length  # TimeLimit truncates; we only need it to log the episode
         self.metadata = {**self.metadata, "render_fps": self.fps}
@@ -58,6 +67,8 @@ class ShakeSortEnv(gym.Env):
         self.world_seed = int(world_seed)
         self.seed_base = int(seed_base)
         self.box_spread = float(box_spread)
+        self.handover_s = None if handover_s is None else float(handover_s)
+        self.expert_seed = int(expert_seed)
         self.camera = sim_camera(tactile)
         self.settings = self.camera.spectrogram_settings()
         self.top_shape = (int(top_height), int(top_width), 3)
@@ -76,6 +87,7 @@ class ShakeSortEnv(gym.Env):
         self.world: World | None = None
         self._episode_index = 0
         self._seed: int | None = None
+        self._handover_at: float | None = None
         self._steps = 0
         self._logged = True
 
@@ -102,6 +114,9 @@ class ShakeSortEnv(gym.Env):
         self.frames = FrameMaker(self.camera, "g", "spectrobot_shake_sort")
         self._advance(self.settings.seconds)  # idle at home: a full tactile history, as when recording
         self.episode = self.world.begin_episode(self._episode_index)
+        self._handover_at = (None if self.handover_s is None else  # world time the policy takes over
+                             self.episode.start_time + Plan.draw(self.expert_seed, self.episode.index).decision
+                             - self.handover_s)
         self._episode_index += 1
         self._logged = False
         self._steps = 0
@@ -109,6 +124,8 @@ class ShakeSortEnv(gym.Env):
 
     def step(self, action):
         assert self.world is not None
+        if self._handover_at is not None and self.world.time < self._handover_at - 1e-9:
+            action = expert_action(self.episode, self.world.time, self.expert_seed)  # before the handover
         self.world.set_targets(np.asarray(action, dtype=np.float64))
         self._advance(1.0 / self.fps)
         self._steps += 1
@@ -147,6 +164,9 @@ class ShakeSortEnvConfig(EnvConfig):
     world_seed: int = 0
     seed_base: int = EVAL_SEED  # lerobot-eval's --seed: episode number = reset seed - seed_base
     box_spread: float = 1.0  # where boxes appear: 1 anywhere in their area, 0 always at its centre
+    # ablation: the expert drives until this long (s) before its carry starts, the policy from then on
+    handover_s: float | None = None
+    expert_seed: int = 0  # the demonstrator driving before the handover (the dataset's --expert_seed)
     tactile: dict[str, Any] = field(default_factory=dict)  # the tactile camera's settings, as in --robot.cameras
     top_height: int = 96
     top_width: int = 128
@@ -160,6 +180,8 @@ class ShakeSortEnvConfig(EnvConfig):
     })
 
     def __post_init__(self) -> None:
+        if self.handover_s is not None and (msg := number_problem("handover_s", self.handover_s, 0, 10, unit="s")):
+            raise ValueError(f"Invalid spectrobot_shake_sort env config: {msg} before the carry")
         cam = sim_camera(self.tactile)  # validates the settings now
         self.features = {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(len(JOINTS),)),
@@ -179,6 +201,8 @@ class ShakeSortEnvConfig(EnvConfig):
             "world_seed": self.world_seed,
             "seed_base": self.seed_base,
             "box_spread": self.box_spread,
+            "handover_s": self.handover_s,
+            "expert_seed": self.expert_seed,
             "tactile": dict(self.tactile),
             "top_height": self.top_height,
             "top_width": self.top_width,
