@@ -404,9 +404,14 @@ def test_a_thousand_connect_disconnect_cycles_keep_fds_and_threads_flat(server: 
             release_source(source)
 
     cycle()  # the first one adds the device to the Instance; the others reuse it
+    time.sleep(0.5)  # the SDK's worker threads of that first connect settle
     fds, natives = open_fds(), native_threads()
     for _ in range(999):
         cycle()
+    # a thread the SDK is still retiring may linger for a moment (seen once in CI: 31 -> 32); a leak stays
+    deadline = time.monotonic() + 2.0
+    while (open_fds(), native_threads()) != (fds, natives) and time.monotonic() < deadline:
+        time.sleep(0.05)
     assert (open_fds(), native_threads()) == (fds, natives)  # SDK 3.40.3 remove/add would leak 3 fds a cycle
     assert kept_devices() == {server.connection: 0}
 
