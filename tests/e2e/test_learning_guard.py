@@ -42,9 +42,10 @@ def test_the_recipe_learns_and_eval_labels_report_and_eval_info_agree(tmp_path: 
     for condition in ("tactile", "blank"):
         folder = tmp_path / "eval" / condition
         labels = read_episodes([folder])
-        assert [(e.episode, e.seed) for e in labels] == [(0, 1000), (1, 1001), (2, 1002)]
+        # held-out episodes 1000.. (the dataset holds 0..3), eval_info numbers them 0.. in seed order
+        assert [(e.episode, e.seed) for e in labels] == [(1000, 2000), (1001, 2001), (1002, 2002)]
         eval_info = json.loads((folder / "eval_info.json").read_text())
-        assert eval_info_successes(eval_info) == {e.episode: e.success for e in labels}
+        assert eval_info_successes(eval_info) == {e.seed - 2000: e.success for e in labels}
         summary = next(c for c in report["conditions"] if c["condition"] == condition)
         assert summary["episodes"] == 3 and summary["successes"] == sum(e.success for e in labels)
     assert (tmp_path / "report" / "report.json").is_file() and (tmp_path / "report" / "report.png").is_file()
