@@ -76,8 +76,7 @@ class ListenConfig:
         if self.band_high is not None:
             return low, float(self.band_high)
         # by default the whole camera band, cut where the output cannot carry it (a 48 kS/s card into 48 kS/s)
-        divide = self.divide if isinstance(self.divide, int) and self.divide >= 1 else 1
-        carried = AUDIBLE_FRACTION * float(self.output_rate) * divide + float(self.shift_hz)
+        carried = AUDIBLE_FRACTION * float(self.output_rate) * self.divide + float(self.shift_hz)
         return low, min(float(settings.band_max), carried)
 
     def problems(self) -> list[str]:
@@ -336,8 +335,8 @@ class Listener:
         self._next: int | None = None
 
     def __str__(self) -> str:
-        source = self.camera.source
-        return f"{PROG}({source.type} {source.spec().address}, channel {source.channel!r} -> {self.cfg.output!r})"
+        source, channel = self.camera.source, self.camera.channel_list[0]
+        return f"{PROG}({source.type} {source.spec().address}, channel {channel!r} -> {self.cfg.output!r})"
 
     def start(self) -> None:
         sd = portaudio()
@@ -345,7 +344,8 @@ class Listener:
         source = acquire_source(spec, self.camera.source.source_class())
         stream_ok = False
         try:
-            sub = source.subscribe(self.camera.source.channel, self.camera.source.channel_options(), max_seconds=2.0)
+            # the camera's first image channel (its R plane with several `channels`), as calibrate takes it
+            sub = source.subscribe(self.camera.channel_list[0], self.camera.source.channel_options(), max_seconds=2.0)
             try:
                 check_rate(sub, self.camera.sample_rate, str(self))
                 device = resolve_device(sd, self.cfg.output, kind="output")
@@ -444,7 +444,7 @@ def main(argv: list[str] | None = None) -> None:
         listener.start()
         low, high = cfg.band
         print(f"{PROG}: playing {cfg.camera.source.type} {cfg.camera.source.spec().address!r} channel "
-              f"{cfg.camera.source.channel!r}, {low:g}-{high:g} Hz"
+              f"{cfg.camera.channel_list[0]!r}, {low:g}-{high:g} Hz"
               f"{f' shifted down {cfg.shift_hz:g} Hz' if cfg.shift_hz else ''}"
               f"{f' divided by {cfg.divide}' if cfg.divide > 1 else ''}, gain {cfg.gain_db:+g} dB, to "
               f"{cfg.output!r} at {cfg.output_rate:g} S/s; Ctrl-C stops", flush=True)

@@ -100,9 +100,9 @@ def cross_check(file: Path, labels: list[EpisodeLabel]) -> dict[str, Any] | None
     # eval_info numbers its episodes 0, 1, ... in reset-seed order (seeds --seed, --seed + 1, ...); labels with
     # seeds are matched on those, so an env numbering its episodes otherwise (--env.seed_base) still lines up
     seeds = [e.seed for e in labels]
-    if labels and all(s is not None for s in seeds):
-        first = min(s for s in seeds if s is not None)
-        by_episode = {int(e.seed) - first: e for e in labels}  # type: ignore[arg-type]
+    if labels and None not in seeds:
+        first = min(seeds)  # type: ignore[type-var]
+        by_episode = {e.seed - first: e for e in labels}  # type: ignore[operator]
     else:
         by_episode = {e.episode: e for e in labels}
     missing = sorted(set(successes) - set(by_episode))
