@@ -70,6 +70,16 @@ def test_frequency_division_plays_every_tone_at_its_frequency_over_divide_at_its
         assert rms.min() > 0.9 * level and rms.max() < 1.1 * level
 
 
+@pytest.mark.parametrize(("divide", "band", "shift"), [(1, BAND, SHIFT), (5, (20_000.0, 100_000.0), 0.0)])
+def test_a_nan_or_inf_sample_plays_as_silence_and_does_not_poison_the_chain(divide, band, shift):
+    x = 0.5 * np.sin(2 * np.pi * TONE_HZ * np.arange(SOURCE_RATE) / SOURCE_RATE)
+    x[1000], x[2000] = np.nan, np.inf
+    son = Sonifier(SOURCE_RATE, OUT_RATE, band, shift, divide=divide)
+    y = son.process(x)
+    assert np.isfinite(y).all() and son.nonfinite == 2
+    assert np.sqrt(np.mean(y[-OUT_RATE // 4:] ** 2)) > 0.3  # the tone plays on
+
+
 @pytest.mark.parametrize(("changes", "names"), [
     ({"shift_hz": 5_000}, ["shift_hz=5000", "above half the band's width, 10000"]),
     ({"shift_hz": 26_000}, ["shift_hz=26000", "at most band_low"]),

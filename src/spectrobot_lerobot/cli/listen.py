@@ -273,6 +273,7 @@ class Sonifier:
             self._antialias = signal.ellip(ANTIALIAS_ORDER, 0.1, STOPBAND_DB, edge, fs=rate, output="sos")
         self._resampler = resampler_for(rate / self.decimation, self.rate_out, top)
         self.clipped = 0
+        self.nonfinite = 0  # NaN/inf input samples, played as silence
         self.reset()
 
     def reset(self) -> None:
@@ -291,7 +292,12 @@ class Sonifier:
         return y
 
     def process(self, x: np.ndarray) -> np.ndarray:
-        x = self._filter("band", self._band, np.asarray(x, dtype=np.float64))
+        x = np.asarray(x, dtype=np.float64)
+        bad = ~np.isfinite(x)
+        if bad.any():  # one NaN would poison every filter's state for good: play it as silence, counted
+            self.nonfinite += int(bad.sum())
+            x = np.where(bad, 0.0, x)
+        x = self._filter("band", self._band, x)
         if self.shift:
             cycles = np.mod((self._n + np.arange(len(x))) * (self.shift / self.rate_in), 1.0)
             x = 2.0 * x * np.cos(2 * np.pi * cycles)  # x2: the lower sideband keeps the band's level
@@ -398,7 +404,7 @@ class Listener:
     def stats(self) -> dict[str, Any]:
         return {"played_frames": self.played, "played_s": self.played / self.cfg.output_rate,
                 "filled_samples": self.filled, "restarts": self.restarts, "underflows": self.underflows,
-                "clipped": self.sonifier.clipped}
+                "clipped": self.sonifier.clipped, "nonfinite": self.sonifier.nonfinite}
 
     def _run(self) -> None:
         assert self._sub is not None and self._stream is not None
@@ -455,7 +461,8 @@ def main(argv: list[str] | None = None) -> None:
             stats = listener.stats
             print(f"{PROG}: played {stats['played_s']:.1f} s; {stats['filled_samples']} lost samples played as "
                   f"silence, {stats['underflows']} output underflows, {stats['clipped']} clipped samples"
-                  + (" (lower gain_db)" if stats["clipped"] else ""))
+                  + (" (lower gain_db)" if stats["clipped"] else "")
+                  + (f"; {stats['nonfinite']} NaN/inf samples played as silence" if stats["nonfinite"] else ""))
         if listener.error is not None:
             raise listener.error
         return 0
