@@ -52,13 +52,18 @@ def run(mode: str, args: argparse.Namespace, raw_root: Path | None) -> dict[str,
         time.sleep(1.0)  # steady state
         ticks.clear()
         latency, age = [], []
+        stale = 0
         cpu0, t0 = os.times(), time.perf_counter()
         bytes0 = folder_bytes(raw_root) if raw_root else 0
         next_loop = t0
         while time.perf_counter() - t0 < args.seconds:
             for cam in cameras:
                 a = time.perf_counter()
-                cam.read_latest()
+                try:
+                    cam.read_latest()
+                except TimeoutError:  # a machine too busy for real time: counted, the run goes on
+                    stale += 1
+                    continue
                 b = time.perf_counter()
                 latency.append(b - a)
                 age.append(b - cam.frame_info.timestamp)
@@ -75,7 +80,8 @@ def run(mode: str, args: argparse.Namespace, raw_root: Path | None) -> dict[str,
     lat, tk, ag = np.array(latency) * 1e3, np.array(ticks) * 1e3, np.array(age) * 1e3
     return {"mode": mode, "lat_p50": np.median(lat), "lat_p99": np.percentile(lat, 99), "lat_max": lat.max(),
             "tick_p50": np.median(tk), "tick_p99": np.percentile(tk, 99), "age_p50": np.median(ag),
-            "age_p99": np.percentile(ag, 99), "cpu": cpu * 100, "lost": lost, "mb_s": written / wall / 1e6}
+            "age_p99": np.percentile(ag, 99), "cpu": cpu * 100, "lost": lost, "mb_s": written / wall / 1e6,
+            "stale": stale}
 
 
 def main() -> None:
@@ -89,8 +95,9 @@ def main() -> None:
     print(f"{args.cameras} cameras x {args.rate:g} S/s, n_FFT {args.n_fft}, a {LOOP_HZ} Hz loop calling "
           f"read_latest() on each; {args.seconds:g} s per mode, {args.rounds} rounds, modes alternating")
     print(f"{'sidecar':<8}{'read_latest ms p50/p99/max':>28}{'tick ms p50/p99':>17}{'frame age ms p50/p99':>22}"
-          f"{'CPU %':>7}{'lost':>6}{'sidecar MB/s':>14}")
+          f"{'CPU %':>7}{'lost':>6}{'sidecar MB/s':>14}{'stale':>7}")
     work = Path(tempfile.mkdtemp(prefix="bench-camera-"))
+    cpu: dict[str, list[float]] = {"off": [], "on": []}
     try:
         for r in range(args.rounds):
             for mode in ("off", "on"):
@@ -98,12 +105,16 @@ def main() -> None:
                 m = run(mode, args, raw)
                 print(f"{m['mode']:<8}{m['lat_p50']:>10.3f} /{m['lat_p99']:>7.3f} /{m['lat_max']:>7.2f}"
                       f"{m['tick_p50']:>9.2f} /{m['tick_p99']:>6.2f}{m['age_p50']:>13.1f} /{m['age_p99']:>6.1f}"
-                      f"{m['cpu']:>7.1f}{m['lost']:>6d}{m['mb_s']:>14.2f}", flush=True)
+                      f"{m['cpu']:>7.1f}{m['lost']:>6d}{m['mb_s']:>14.2f}{m['stale']:>7d}", flush=True)
+                cpu[mode].append(m["cpu"])
                 if raw is not None:
                     shutil.rmtree(raw)
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    print("CPU % is of one core, the whole process (simulated source, cameras, sidecar writer, loop).")
+    print("CPU % is of one core, the whole process (simulated source, cameras, sidecar writer, loop); stale: "
+          "read_latest() calls that found no fresh frame (a machine too busy for real time).")
+    ratio = np.mean(cpu["on"]) / np.mean(cpu["off"])
+    print(f"process CPU with the sidecar on / off: {ratio:.3f} (the floor: <= 1.05)")
 
 
 if __name__ == "__main__":

@@ -17,7 +17,7 @@ dataset:
   episode_time_s: 13
   reset_time_s: 1
   push_to_hub: false
-  # lossless tactile video (LeRobot's default AV1 crf 30 moves grey levels by up to 95): H.264 crf 0 in
-  # full-range 4:4:4 keeps every grey level; one encoder serves every camera (README: Storing tactile frames)
+  # lossless tactile video (LeRobot's default AV1 crf 30 moves grey levels by up to 75): H.264 crf 0 in
+  # full-range 4:4:4 keeps every grey level; one encoder serves every camera (docs/measured.md: Storing tactile frames)
   rgb_encoder: {vcodec: h264, crf: 0, pix_fmt: yuvj444p, preset: ultrafast}
 play_sounds: false

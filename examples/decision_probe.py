@@ -1,13 +1,13 @@
 """Open loop: does a trained policy's planned carry depend on the box's content, and only through touch?
 
-For each dataset episode, the observation `--before` frames before the expert's carry starts (the moment
-an ACT policy with n_action_steps 10 commits its carry) goes through the policy as lerobot-eval runs it
-(`analysis.predictor`); the printed figure is the planned pan change over the chunk (first to last step,
-in the policy's normalised action units; the bins lie at pan -80, -50, +50, +80 deg, so its sign is the
-side), per true content, with the tactile image as recorded and blanked (all pixels 0, the `blank`
-camera's image). The expert's own pan change over the same frames is the target. A policy that uses touch
-plans content-dependent carries that collapse when the tactile image is blanked.
-Run: .venv/bin/python examples/decision_probe.py POLICY_DIR DATASET_ROOT [--episodes 40] [--before 5]
+For each dataset episode, the observation `--before` frames before the expert's carry starts (12: where
+the recipe's policy, executing 100-action chunks, replans in the hold) goes through the policy as
+lerobot-eval runs it (`analysis.predictor`). Printed per true content, with the tactile image as recorded
+and blanked (all pixels 0, the `blank` camera's image): the planned pan at the end of the carry, in degrees
+(the bins lie at pan -80, -50, +50, +80 deg), and the bin nearest to it: the learnability ladder's rung (b)
+counts the episodes whose planned bin is the content's own, all four bins. A policy that uses touch plans
+content-dependent carries that collapse when the tactile image is blanked.
+Run: .venv/bin/python examples/decision_probe.py POLICY_DIR DATASET_ROOT [--episodes 40] [--before 12]
 """
 
 from __future__ import annotations
@@ -23,7 +23,8 @@ from lerobot.datasets import LeRobotDataset
 from spectrobot_lerobot.analysis.predictor import ChunkPredictor, load_policy
 from spectrobot_lerobot.cli.report import NAMES
 from spectrobot_lerobot.episodes import CONTENT_CLASSES, read_episodes
-from spectrobot_lerobot.sim.expert import Plan
+from spectrobot_lerobot.sim.expert import CARRY_S, Plan
+from spectrobot_lerobot.sim.world import BIN_PAN_DEG
 
 TACTILE = "observation.images.tactile"
 
@@ -33,7 +34,7 @@ def main() -> None:
     ap.add_argument("policy", type=Path, help="a pretrained_model folder")
     ap.add_argument("root", type=Path, help="the spectrobot-sim-dataset (or lerobot-record) dataset root")
     ap.add_argument("--episodes", type=int, default=40)
-    ap.add_argument("--before", type=int, default=5, help="frames before the carry starts")
+    ap.add_argument("--before", type=int, default=12, help="frames before the carry starts")
     ap.add_argument("--expert_seed", type=int, default=0, help="the dataset's --expert_seed / --teleop.seed")
     ap.add_argument("--json", type=Path, default=None, help="also write the per-episode values here")
     args = ap.parse_args()
@@ -47,6 +48,9 @@ def main() -> None:
     ends = [int(i) for i in ds.meta.episodes["dataset_to_index"]]
     keys = list(policy.config.input_features)
     steps = int(policy.config.chunk_size)
+    at = min(args.before + round(CARRY_S * ds.fps), steps - 1)  # the chunk step where the carry has ended
+    mean, std = (np.asarray(ds.meta.stats["action"][k], dtype=np.float64)[0] for k in ("mean", "std"))
+    names, pans = list(BIN_PAN_DEG), np.array(list(BIN_PAN_DEG.values()))
     rows = []
     for ep in range(min(args.episodes, len(starts))):
         frame = starts[ep] + int(Plan.draw(args.expert_seed, ep).start("carry") * ds.fps) - args.before
@@ -57,25 +61,27 @@ def main() -> None:
             o = dict(obs)
             if condition == "blanked":
                 o[TACTILE] = torch.zeros_like(o[TACTILE])
-            chunk = predict(o)[0]
-            planned[condition] = float(chunk[-1, 0] - chunk[0, 0])
-        expert = float(ds[min(frame + steps - 1, ends[ep] - 1)]["action"][0] - item["action"][0])
+            chunk = predict(o)[0].numpy()  # normalised units: back to degrees with the dataset's stats
+            pan = float(chunk[at, 0] * std + mean)
+            planned[condition] = pan
+            planned[f"{condition}_bin"] = names[int(np.argmin(np.abs(pans - pan)))]
+        expert = float(ds[min(frame + at, ends[ep] - 1)]["action"][0])
         rows.append({"episode": ep, "true": labels[ep].true, **planned, "expert_deg": expert})
-    print(f"planned pan change over the {steps}-step chunk, {args.before} frames before the carry "
-          f"(normalised units; expert in deg); {args.policy}")
-    print(f"{'content':<18} {'n':>3} {'tactile':>16} {'blanked':>16} {'expert':>8}")
+    print(f"planned pan (deg) at the carry's end (chunk step {at}), {args.before} frames before the carry; "
+          f"{args.policy}")
+    print(f"{'content':<18} {'n':>3} {'tactile':>14} {'blanked':>14} {'expert':>8}  right bin (touch, blanked)")
     for content in CONTENT_CLASSES:
         r = [x for x in rows if x["true"] == content]
         if not r:
             continue
         t, b = np.array([x["tactile"] for x in r]), np.array([x["blanked"] for x in r])
         e = np.mean([x["expert_deg"] for x in r])
-        print(f"{NAMES[content]:<18} {len(r):>3} {t.mean():>+8.3f} ± {t.std():.3f} {b.mean():>+8.3f} ± {b.std():.3f} "
-              f"{e:>+7.1f}°")
-    side = [np.sign(x["tactile"]) == np.sign(x["expert_deg"]) and abs(x["tactile"]) > 0.1 for x in rows]
-    print(f"side planned right (|change| > 0.1 and the expert's sign): {sum(side)}/{len(rows)} with touch, "
-          f"{sum(np.sign(x['blanked']) == np.sign(x['expert_deg']) and abs(x['blanked']) > 0.1 for x in rows)}"
-          f"/{len(rows)} blanked")
+        right = sum(x["tactile_bin"] == content for x in r), sum(x["blanked_bin"] == content for x in r)
+        print(f"{NAMES[content]:<18} {len(r):>3} {t.mean():>+7.1f} ± {t.std():4.1f} {b.mean():>+7.1f} ± {b.std():4.1f} "
+              f"{e:>+7.1f}   {right[0]}/{len(r)}, {right[1]}/{len(r)}")
+    four = sum(x["tactile_bin"] == x["true"] for x in rows), sum(x["blanked_bin"] == x["true"] for x in rows)
+    print(f"rung (b), the planned bin is the content's own (all four bins): {four[0]}/{len(rows)} with touch, "
+          f"{four[1]}/{len(rows)} blanked (chance {len(rows) / 4:g})")
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1) + "\n")
 

@@ -15,6 +15,9 @@ TACTILE="{tactile: {type: spectrobot, source: {type: sim_world}}}"
 LOSSLESS=(--dataset.rgb_encoder.vcodec=h264 --dataset.rgb_encoder.crf=0 --dataset.rgb_encoder.pix_fmt=yuvj444p
           --dataset.rgb_encoder.preset=ultrafast)
 mkdir -p "$WORK"
+# experiment tracking off: LeRobot 0.6 names it wandb, 0.7 trackio (on by default there)
+TRACKING_OFF="$(python -c 'import dataclasses as d, lerobot.configs.train as t
+print("--trackio.enable=false" if "trackio" in {f.name for f in d.fields(t.TrainPipelineConfig)} else "--wandb.enable=false")')"
 export HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}" HF_HOME="${HF_HOME:-$WORK/hf}"
 
 # 1. record demonstrations of the scripted expert (one box per episode; labels for spectrobot-report)
@@ -29,7 +32,7 @@ lerobot-record --robot.type=spectrobot_sim_so101 --robot.cameras="$TACTILE" \
 lerobot-train --dataset.repo_id=local/shake_sort --dataset.root="$WORK/dataset" --policy.type=act \
   --policy.device="$DEVICE" --policy.pretrained_backbone_weights=null --policy.push_to_hub=false \
   --policy.chunk_size="$CHUNK" --policy.n_action_steps="$N_ACTION_STEPS" --steps="$STEPS" --batch_size="$BATCH" \
-  --save_freq="$STEPS" --num_workers=0 --wandb.enable=false --output_dir="$WORK/train"
+  --save_freq="$STEPS" --num_workers=0 "$TRACKING_OFF" --output_dir="$WORK/train"
 POLICY="$WORK/train/checkpoints/last/pretrained_model"
 
 # 3. roll it out on the (simulated) robot, recording what it does

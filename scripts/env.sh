@@ -1,8 +1,11 @@
 # Sourced by the other scripts: create or reuse the project's virtual environment (.venv).
-# Reinstalls only when pyproject.toml changed since the last install.
+# Reinstalls only when pyproject.toml or the LeRobot pin changed since the last install.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${SPECTROBOT_VENV:-$ROOT/.venv}"
+# pyproject.toml admits LeRobot 0.6.1 and 0.7.x; the main venv resolves the one the full suite is tested
+# on; SPECTROBOT_LEROBOT (pip constraint lines) picks another, as scripts/test-lerobot07.sh does for 0.7.x
+LEROBOT_PIN="${SPECTROBOT_LEROBOT:-lerobot==0.6.1}"
 find_python() {
   for py in python3.12 "$HOME/.pyenv/versions/3.12"*/bin/python3.12 /usr/bin/python3.12; do
     if command -v "$py" >/dev/null 2>&1 && "$py" -c 'import sys; assert sys.version_info[:2] == (3, 12)' 2>/dev/null; then
@@ -18,11 +21,14 @@ if [ ! -x "$VENV/bin/python" ]; then
   "$PY" -m venv "$VENV"
 fi
 STAMP="$VENV/.spectrobot-installed"
-WANT="$(cat "$ROOT/pyproject.toml" | sha256sum | cut -d' ' -f1)"
+WANT="$( (cat "$ROOT/pyproject.toml"; echo "$LEROBOT_PIN") | sha256sum | cut -d' ' -f1)"
 if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$WANT" ]; then
   echo "spectrobot: installing the package and its test tools into $VENV (first time: a few minutes)" >&2
   "$VENV/bin/python" -m pip install -q --upgrade pip 2>&1 | grep -v "is ignored" >&2 || true
-  "$VENV/bin/python" -m pip install -q -e "$ROOT[dev]" 2>&1 | grep -v "is ignored" >&2 || true
+  "$VENV/bin/python" -m pip install -q -e "$ROOT[dev]" -c <(echo "$LEROBOT_PIN") 2>&1 | grep -v "is ignored" >&2 || true
+  # setuptools leaves src/*.egg-info behind, and the editable install puts src/ on sys.path: LeRobot would
+  # find the distribution twice and import (and log) the plugin twice per process
+  rm -rf "$ROOT"/src/*.egg-info
   "$VENV/bin/python" -c 'import spectrobot_lerobot, lerobot' || { echo "spectrobot: install failed" >&2; exit 1; }
   echo "$WANT" > "$STAMP"
 fi

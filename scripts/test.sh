@@ -1,10 +1,20 @@
 #!/usr/bin/env bash
 # The test command: set up (or reuse) .venv, then run the whole suite inside a private network namespace.
 # Extra arguments go to pytest, e.g. scripts/test.sh tests/dsp -q
+#   scripts/test.sh --quick    the inner loop (about a minute): the DSP, the configs, the camera on the
+#                              simulated source, the sources and the Teensy codec; no slow test
+# A test whose system part is missing is a skip here (its reason in the summary) and a failure with CI=true.
 set -euo pipefail
 export SPECTROBOT_TEST_DEPS=1  # the set-up also brings what the tests drive: PulseAudio, Xvfb, the ARM compiler
 source "$(dirname "${BASH_SOURCE[0]}")/env.sh"
 cd "$ROOT"
 export HF_HOME="${HF_HOME:-$(mktemp -d -t spectrobot-hf-XXXXXX)}"
+QUICK=(tests/dsp tests/sources tests/test_camera.py tests/test_channels.py tests/test_blank.py tests/test_sensors.py
+       tests/test_config.py tests/test_configs.py tests/teensy/test_teensy_decoder_fuzz.py tests/test_system_parts.py
+       -m "not slow")
+ARGS=()
+for arg in "$@"; do
+  if [ "$arg" = "--quick" ]; then ARGS+=("${QUICK[@]}"); else ARGS+=("$arg"); fi
+done
 ruff check src tests benchmarks examples
-exec "$ROOT/scripts/netns.sh" "$VENV/bin/python" -m pytest "$@"
+exec "$ROOT/scripts/netns.sh" "$VENV/bin/python" -m pytest ${ARGS[@]+"${ARGS[@]}"}

@@ -43,3 +43,48 @@ def test_record_configs_parse_with_lerobots_own_config(path):
     assert cfg.dataset.push_to_hub is False
     encoder = cfg.dataset.rgb_encoder  # lossless tactile video in every shipped recording config
     assert (encoder.vcodec, encoder.crf, encoder.pix_fmt) == ("h264", 0, "yuvj444p")
+
+
+def _parse_with(script_main_config, args: list[str]):
+    """`args` parsed as the stock script parses its command line (LeRobot's parser.wrap, plugins loaded)."""
+    import sys
+
+    from lerobot.configs import parser
+    from lerobot.utils.import_utils import register_third_party_plugins
+
+    register_third_party_plugins()
+
+    def parse(cfg):
+        return cfg
+
+    parse.__annotations__["cfg"] = script_main_config  # what LeRobot's wrap reads to know the config class
+    parse = parser.wrap()(parse)
+
+    saved, sys.argv = sys.argv, ["lerobot", *args]
+    try:
+        return parse()
+    finally:
+        sys.argv = saved
+
+
+def test_the_lossless_config_the_commands_name_gives_lossless_video_in_record_and_rollout(tmp_path):
+    from lerobot.policies.act.configuration_act import ACTConfig
+    from lerobot.rollout.configs import RolloutConfig
+    from lerobot.scripts.lerobot_record import RecordConfig
+
+    ACTConfig(device="cpu").save_pretrained(tmp_path)  # rollout reads the policy's config while parsing
+
+    lossless = f"--config_path={CONFIGS / 'lossless.yaml'}"
+    camera = "--robot.cameras={tactile: {type: spectrobot, source: {type: sim_world}}}"
+    common = ["--robot.type=spectrobot_sim_so101", camera, "--dataset.repo_id=local/x", "--dataset.single_task=t"]
+    record = _parse_with(RecordConfig, [lossless, *common, "--teleop.type=spectrobot_sim_expert"])
+    rollout = _parse_with(RolloutConfig, [lossless, *common, "--strategy.type=episodic", f"--policy.path={tmp_path}"])
+    plain = _parse_with(RecordConfig, [*common, "--teleop.type=spectrobot_sim_expert"])
+    for cfg in (record, rollout):
+        encoder = cfg.dataset.rgb_encoder
+        assert (encoder.vcodec, encoder.crf, encoder.pix_fmt) == ("h264", 0, "yuvj444p")
+        assert cfg.dataset.repo_id == "local/x" and isinstance(cfg.robot.cameras["tactile"], SpectrobotCameraConfig)
+    assert plain.dataset.rgb_encoder.crf != 0  # without it LeRobot's lossy default: the config is what matters
+    shipped = yaml.safe_load((CONFIGS / "lossless.yaml").read_text())["dataset"]["rgb_encoder"]
+    for path in CONFIGS.glob("record_*.yaml"):  # the full configs hold the same encoder
+        assert yaml.safe_load(path.read_text())["dataset"]["rgb_encoder"] == shipped, path.name

@@ -1,4 +1,4 @@
-"""Every command block of README.md is tested as written, so the README cannot drift from the code.
+"""Every command block of README.md and docs/*.md is tested as written, so the docs cannot drift from the code.
 
 Each fenced block is preceded by a marker: `<!-- test: run -->` (run as written; the slow tools are
 shortened by arguments appended to each call, through shell functions, never by rewriting the command),
@@ -9,6 +9,8 @@ mapping in them decoded into the typed config, whatever their marker.
 
 from __future__ import annotations
 
+import ast
+import importlib
 import os
 import re
 import shlex
@@ -25,6 +27,8 @@ from spectrobot_lerobot.config import camera_config
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
+# docs/results.md and docs/simulation.md are written by the runs they report; their blocks are not marked yet
+DOCS = sorted(p for p in (ROOT / "docs").glob("*.md") if p.name not in ("results.md", "simulation.md"))
 MARKER = re.compile(r"<!-- test: (run|parse|skip)(?::\s*(.*?))? -->")
 FENCE = re.compile(r"^```(\w*)\s*$")
 
@@ -37,13 +41,14 @@ SHORTEN = {
     "lerobot-rollout": "--dataset.num_episodes=1 --dataset.episode_time_s=2",
     "lerobot-eval": "--eval.n_episodes=1 --env.episode_length=20",
     "spectrobot-sim-dataset": "--episodes=1 --jobs=1 --episode_time_s=2",
-    "spectrobot-view": "--window=false",
+    "spectrobot-view": "--window=false --seconds=1",  # an mp4 of 30 frames, not 90: its rendering is the cost
     "spectrobot-calibrate": "--seconds=2",
 }
 
 
 @dataclass(frozen=True)
 class Block:
+    file: str  # relative to the repository root
     line: int  # 1-based line of the opening fence
     lang: str
     mode: str | None  # run, parse, skip; None: no marker
@@ -52,7 +57,7 @@ class Block:
 
     @property
     def id(self) -> str:
-        return f"L{self.line}-{self.lang or 'text'}-{self.mode}"
+        return f"{self.file}:L{self.line}-{self.lang or 'text'}-{self.mode}"
 
 
 def blocks(path: Path = README) -> list[Block]:
@@ -67,7 +72,8 @@ def blocks(path: Path = README) -> list[Block]:
         i += 1
         while not lines[i].startswith("```"):
             i += 1
-        found.append(Block(start + 1, fence.group(1), marker and marker.group(1), (marker and marker.group(2)) or "",
+        found.append(Block(str(path.relative_to(ROOT)), start + 1, fence.group(1), marker and marker.group(1),
+                           (marker and marker.group(2)) or "",
                            "\n".join(lines[start + 1:i]) + "\n"))
         i += 1
     return found
@@ -83,26 +89,46 @@ def commands(script: str) -> list[list[str]]:
     return out
 
 
-ALL = blocks()
+ALL = [b for path in (README, *DOCS) for b in blocks(path)]
 
 
 def test_every_block_has_a_marker_and_every_skip_a_reason():
     assert ALL, "README.md has no fenced blocks?"
-    unmarked = [b.line for b in ALL if b.mode is None]
-    assert not unmarked, f"README.md blocks without a <!-- test: ... --> marker at lines {unmarked}"
+    unmarked = [f"{b.file}:{b.line}" for b in ALL if b.mode is None]
+    assert not unmarked, f"blocks without a <!-- test: ... --> marker: {unmarked}"
     assert all(b.reason for b in ALL if b.mode == "skip"), "every skipped block says why"
-    assert not [b.line for b in ALL if b.mode in ("run", "parse") and b.lang not in ("bash", "python")]
+    assert not [b.id for b in ALL if b.mode in ("run", "parse") and b.lang not in ("bash", "python")]
 
 
 def test_the_readme_starts_with_the_two_setup_commands_and_ci_calls_the_test_command():
     first = ALL[0]
-    assert [argv[0] for argv in commands(first.text)] == ["scripts/demo.sh", "scripts/test.sh"]
+    assert first.file == "README.md" and first.line < 10
+    assert commands(first.text) == [["scripts/demo.sh"], ["scripts/test.sh"], ["scripts/test.sh", "--quick"]]
     assert "scripts/test.sh" in (ROOT / ".ci" / "run").read_text()
+    assert "--quick" in (ROOT / "scripts" / "test.sh").read_text()  # the quick tier the README names exists
+
+
+def test_the_readme_stays_short_and_links_only_pages_that_exist():
+    text = README.read_text()
+    assert len(text.splitlines()) <= 350, "README.md is read in ten minutes: move detail into docs/"
+    for target in re.findall(r"\]\(([^)#]+)", text):
+        assert target.startswith("http") or (ROOT / target).exists(), target
+    for page in DOCS:
+        for target in re.findall(r"\]\(([^)#]+)", page.read_text()):
+            assert target.startswith("http") or (page.parent / target).exists(), f"{page.name}: {target}"
 
 
 @pytest.mark.parametrize("block", [b for b in ALL if b.lang == "python"], ids=lambda b: b.id)
-def test_python_blocks_compile(block: Block):
-    compile(block.text, f"README.md:{block.line}", "exec")
+def test_python_blocks_compile_and_every_name_they_import_exists(block: Block):
+    # the blocks that are not run (they need a device) still cannot name a module or function that is gone
+    tree = ast.parse(block.text, f"{block.file}:{block.line}")
+    imported = [(alias.name, None) for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names]
+    imported += [(node.module, alias.name) for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+                 for alias in node.names]
+    assert imported, f"{block.file}:{block.line}: a Python block that imports nothing shows no API"
+    for module, name in imported:
+        found = importlib.import_module(module)
+        assert name is None or hasattr(found, name), f"{block.file}:{block.line}: {module} has no {name}"
 
 
 def _cameras(value: object) -> list[dict]:
@@ -129,7 +155,7 @@ def test_parse_blocks_parse_with_each_tools_own_parser(block: Block):
         return  # compiled above
     for argv in commands(block.text):
         assert argv[0] in readme_parse.TOOLS or readme_parse.lerobot_config(argv[0]) is not None, (
-            f"README.md:{block.line}: {argv[0]} has no parser here; mark the block run or skip")
+            f"{block.file}:{block.line}: {argv[0]} has no parser here; mark the block run or skip")
         readme_parse.parse(argv[0], argv[1:])
 
 
@@ -140,9 +166,13 @@ def _wrappers() -> str:
     return "".join(f'{tool}() {{ command {tool} "$@" {args}; }}\n' for tool, args in SHORTEN.items())
 
 
-@pytest.mark.slow
+# slow: the blocks that run stock LeRobot scripts or generate a simulated dataset
+SLOW_TOOLS = ("lerobot-", "spectrobot-sim-dataset")
+
+
 @pytest.mark.timeout(900)
-@pytest.mark.parametrize("block", RUN, ids=lambda b: b.id)
+@pytest.mark.parametrize("block", [pytest.param(b, marks=[pytest.mark.slow] * any(t in b.text for t in SLOW_TOOLS))
+                                   for b in RUN], ids=lambda b: b.id)
 def test_run_blocks_run_as_written(block: Block, tmp_path: Path):
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
            "MPLBACKEND": "Agg"}
@@ -151,6 +181,7 @@ def test_run_blocks_run_as_written(block: Block, tmp_path: Path):
         argv = [sys.executable, "-c", block.text]
     else:
         argv = ["bash", "-c", "set -euo pipefail\n" + _wrappers() + block.text]
+    (tmp_path / "configs").symlink_to(ROOT / "configs")  # the commands name the shipped configs
     done = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=840)
     assert done.returncode == 0, (
-        f"README.md:{block.line} failed ({done.returncode}):\n{done.stdout[-4000:]}\n{done.stderr[-6000:]}")
+        f"{block.file}:{block.line} failed ({done.returncode}):\n{done.stdout[-4000:]}\n{done.stderr[-6000:]}")

@@ -15,7 +15,7 @@ from spectrobot_lerobot.sources import SimulatedSourceConfig, SourceConfig, Teen
 from spectrobot_lerobot.sources.base import ChannelInfo, SourceSpec
 from spectrobot_lerobot.sources.simulated import SimulatedSignal, SimulatedSource
 
-DOCS = Path(__file__).resolve().parents[1] / "README.md"  # its "Sensor presets" table
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "reference.md"  # its sensor presets table
 
 PAPER_UNITS = {
     "mems_accelerometer": "g", "iepe_accelerometer": "g", "iepe_load_cell": "N", "strain_gauge": "um/m",

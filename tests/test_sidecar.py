@@ -14,10 +14,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig, frame_clock
 from spectrobot_lerobot.replay import SessionRenderer, deliveries
-from spectrobot_lerobot.sidecar import FLUSH_S, read_session, read_sessions
+from spectrobot_lerobot.sidecar import FLUSH_S, SidecarError, read_session, read_sessions
 from spectrobot_lerobot.sim.world import drop_world, get_world
 from spectrobot_lerobot.sim.world_source import SimWorldSourceConfig
 from spectrobot_lerobot.sources.simulated import SimulatedSignal, SimulatedSourceConfig
@@ -30,7 +31,7 @@ def test_every_sample_frame_and_delivery_is_kept_and_replays_byte_for_byte(tmp_p
     try:
         for _ in range(20):
             delivered.append(cam.read())
-        cam.read_latest()
+        delivered.append(cam.read_latest())
     finally:
         cam.disconnect()
     (session,) = read_sessions(tmp_path)
@@ -40,10 +41,11 @@ def test_every_sample_frame_and_delivery_is_kept_and_replays_byte_for_byte(tmp_p
     assert [d["call"] for d in session.deliveries] == ["read"] * 20 + ["read_latest"]
     assert [f["frame"] for f in session.frames] == list(range(1, len(session.frames) + 1))
     renderer = SessionRenderer(session, session.config())
-    for d, frame in zip(deliveries([session]), delivered, strict=False):
+    for d, frame in zip(deliveries([session]), delivered, strict=True):
         np.testing.assert_array_equal(renderer.image(d.newest), frame)  # the delivered frames, made again
     meta = json.loads((session.folder / "meta.json").read_text())
-    assert meta["channels"] == [{"name": "ch0", "unit": "g", "sample_rate": 20_000.0}]
+    assert meta["channels"] == [{"name": "ch0", "unit": "g", "sample_rate": 20_000.0, "dtype": "float64", "scale": None,
+                                 "offset": 0.0}]
     assert meta["config"]["source"]["type"] == "simulated" and meta["config"]["width"] == 64
     # plain numpy and csv read it: no need for this package
     with (session.folder / "ch0" / "chunks.csv").open() as f:
@@ -125,7 +127,7 @@ def test_read_session_refuses_a_folder_that_is_no_sidecar(tmp_path):
     (tmp_path / "meta.json").write_text('{"format": "something/else"}')
     try:
         read_session(tmp_path)
-    except ValueError as exc:
+    except SidecarError as exc:
         assert "not a spectrobot raw sidecar" in str(exc)
     else:
         raise AssertionError("accepted a foreign folder")
@@ -153,3 +155,129 @@ def test_a_three_channel_camera_keeps_each_channel_and_replays_its_rgb_frames_wi
         np.testing.assert_array_equal(renderer.image(d.newest), frame)  # R, G, B made again, decimated
         planes_differ |= not np.array_equal(frame[..., 0], frame[..., 1])
     assert planes_differ  # three channels, not one copied
+
+
+# ---- a sidecar that cannot hurt the recording ----------------------------------------------------
+def blocks_of(start: int, n: int, size: int = 2_000, rate: float = 20_000.0) -> list:
+    from spectrobot_lerobot.sources.base import SampleBlock
+
+    return [SampleBlock(np.full(size, float(i)), i, i / rate, rate) for i in range(start, start + n * size, size)]
+
+
+def writer_gaps(folder: Path) -> list[tuple[int, int, str]]:
+    with (folder / "ch0" / "gaps.csv").open() as f:
+        return [(int(r["first_missing_index"]), int(r["count"]), r["cause"]) for r in csv.DictReader(f)]
+
+
+def test_a_slow_disk_costs_counted_samples_never_memory(tmp_path, monkeypatch, caplog):
+    from spectrobot_lerobot import sidecar
+
+    real_add = sidecar._ChannelWriter.add
+
+    def slow_add(self, blocks):  # a disk at a fifth of the data rate: 0.1 s of data takes 0.5 s
+        time.sleep(0.5 * sum(len(b.data) for b in blocks) / 20_000)
+        real_add(self, blocks)
+
+    monkeypatch.setattr(sidecar._ChannelWriter, "add", slow_add)
+    rec = sidecar.RawRecorder(tmp_path, "cam", SpectrobotCameraConfig(), [sidecar.RawChannel("ch0", "g", 20_000.0)],
+                              queue_s=0.5)
+    peak = 0
+    with caplog.at_level("WARNING", logger="spectrobot_lerobot.sidecar"):
+        for block in blocks_of(0, 30):  # 3 s of data, offered at 10 x real time
+            rec.blocks(0, [block])
+            peak = max(peak, rec._queued_samples)
+            time.sleep(0.01)
+        t0 = time.monotonic()
+        rec.close()
+        closing = time.monotonic() - t0
+    assert peak <= 0.5 * 20_000  # the bound, in seconds of data
+    assert closing < 2 * sidecar.CLOSE_S + 0.7 and not rec._thread.is_alive()  # joined, in bounded time
+    (session,) = read_sessions(tmp_path)
+    x, first = session.samples(0)
+    kept = int((~np.isnan(x)).sum())
+    gaps = writer_gaps(session.folder)
+    assert rec.dropped_samples > 0 and {c for *_, c in gaps} == {"writer"}
+    assert sum(n for _, n, _ in gaps) == rec.dropped_samples  # every dropped sample is in gaps.csv
+    assert first == 0 and kept + rec.dropped_samples == 60_000  # kept or counted: nothing unaccounted
+    for start, n, _ in gaps:
+        assert np.isnan(x[start:start + n]).all()
+    np.testing.assert_array_equal(x[~np.isnan(x)] % 2_000, 0)  # each kept block at its own index
+    behind = [r for r in caplog.records if "is 0.5 s of data behind" in r.getMessage()]
+    totals = [r for r in caplog.records if f"could not keep {rec.dropped_samples} samples" in r.getMessage()]
+    assert len(behind) == 1 and len(totals) == 1  # logged once while recording, the count once at the end
+
+
+def test_a_dead_writer_makes_the_next_read_raise_naming_the_cause_and_the_folder(tmp_path, monkeypatch):
+    from spectrobot_lerobot import sidecar
+
+    def full_disk(self):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(sidecar._ChannelWriter, "flush", full_disk)
+    cam = SpectrobotCamera(SpectrobotCameraConfig(raw_dir=tmp_path, width=32))
+    cam.connect()
+    try:
+        deadline = time.monotonic() + 5
+        with pytest.raises(SidecarError) as raised:
+            while time.monotonic() < deadline:
+                cam.read()
+        message = str(raised.value)
+        assert "No space left on device" in message and str(tmp_path) in message
+        with pytest.raises(SidecarError):
+            cam.read_latest()  # and every read after it
+        raw = cam._raw
+    finally:
+        cam.disconnect()
+    assert not raw._thread.is_alive()  # the failed last flush did not escape the thread, and it was joined
+    assert not [t for t in __import__("threading").enumerate() if t.name.startswith("spectrobot-raw")]
+
+
+def test_chunks_carry_checksums_and_a_changed_chunk_is_refused_naming_it(tmp_path):
+    cam = SpectrobotCamera(SpectrobotCameraConfig(raw_dir=tmp_path, width=32))
+    cam.connect()
+    try:
+        for _ in range(20):
+            cam.read()
+    finally:
+        cam.disconnect()
+    (session,) = read_sessions(tmp_path)
+    assert session.meta["format"] == "spectrobot-raw/2"
+    chunks = session.chunks(0)
+    assert chunks and all(len(c.crc32) == 8 for c in chunks)
+    session.samples(0)  # verifies every chunk
+    x = np.load(chunks[0].path)
+    x[:500] += 1e-9
+    np.save(chunks[0].path, x)
+    with pytest.raises(SidecarError, match=r"chunk-000000.npy: its samples changed after recording"):
+        session.samples(0)
+
+
+def test_samples_are_kept_in_the_devices_own_type_and_convert_back_exactly(tmp_path):
+    from spectrobot_lerobot.sidecar import RawChannel, RawRecorder
+    from spectrobot_lerobot.sources import teensy_protocol as tp
+    from spectrobot_lerobot.sources.base import SampleBlock
+
+    rng = np.random.default_rng(3)
+    code = tp.range_code(10.24, False)  # +-10.24 V bipolar, as the Teensy converts its codes
+    span, bipolar = tp.RANGES[code]
+    codes = rng.integers(0, 65536, 40_000).astype(np.uint16)
+    volts = tp.codes_to_volts(codes, code)
+    pcm = rng.uniform(-1, 1, 40_000).astype(np.float32)
+    full_scale = 1.7  # the sound card source: float32 times full_scale_v, in float64
+    sound = pcm.astype(np.float64)
+    sound *= full_scale
+    odd = volts + 1e-7  # not codes: kept as float64, exactly
+    channels = [RawChannel("AIN0", "V", 20_000.0, "uint16", span / 65536.0, 32768.0 if bipolar else 0.0),
+                RawChannel("in0", "V", 20_000.0, "float32", full_scale), RawChannel("AIN1", "V", 20_000.0, "uint16",
+                                                                               span / 65536.0, 32768.0)]
+    rec = RawRecorder(tmp_path, "cam", SpectrobotCameraConfig(), channels)
+    for k, x in enumerate((volts, sound, odd)):
+        rec.blocks(k, [SampleBlock(x[i:i + 4000], i, i / 20_000, 20_000.0) for i in range(0, len(x), 4000)])
+    rec.close()
+    (session,) = read_sessions(tmp_path)
+    for k, (x, dtype) in enumerate(((volts, np.uint16), (sound, np.float32), (odd, np.float64))):
+        chunk = session.chunks(k)[0]
+        assert np.load(chunk.path).dtype == dtype  # two bytes a Teensy sample, four a sound card's
+        kept, first = session.samples(k)
+        assert first == 0
+        np.testing.assert_array_equal(kept, x)  # bit for bit the float64 the source delivered

@@ -128,7 +128,9 @@ class SpectrobotCamera(Camera):
             self.unit = self._maker.unit
             if self.config.raw_dir is not None:
                 self._raw = RawRecorder(self.config.raw_dir, str(self), self.config,
-                                        [RawChannel(s.channel.name, s.unit, s.sample_rate) for s in subs])
+                                        [RawChannel(s.channel.name, s.unit, s.sample_rate, s.channel.storage.dtype,
+                                                    s.channel.storage.scale, s.channel.storage.offset)
+                                         for s in subs])
             self._source, self._subs = source, subs
             self._frame, self._info, self._consumed, self._error = None, None, 0, None
             self._frames = 0
@@ -261,6 +263,8 @@ class SpectrobotCamera(Camera):
         """The newest frame numbered above `after`, waiting up to `timeout_s`. A fault the source reports
         wins over an older frame not yet returned: a frame from before an outage is not news."""
         deadline = time.perf_counter() + timeout_s
+        if record and self._raw is not None:
+            self._raw.check()  # a sidecar that stopped writing is said now, not found after the recording
         with self._cond:
             while True:
                 if self._error is not None:
@@ -308,6 +312,7 @@ class SpectrobotCamera(Camera):
             raise TimeoutError(f"{self}: newest frame is {age_ms:.0f} ms old (max_age_ms={max_age_ms}); "
                                + stale_cause((now - self._last_tick) * 1e3, self._fps))
         if self._raw is not None:
+            self._raw.check()
             self._raw.delivered(info.frame, "read_latest")
         return frame
 

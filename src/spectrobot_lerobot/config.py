@@ -14,18 +14,26 @@ what is allowed:
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+import difflib
+import re
+import sys
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from contextvars import ContextVar
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 import draccus
+from draccus.parsers.decoding import decode_choice_class, get_decoding_fn
+from draccus.utils import DecodingError, ParsingError
 from lerobot.cameras.configs import CameraConfig
 
 from .checks import bool_problem, number_problem, text_problem
 from .dsp.spectrogram import SpectrogramSettings, settings_problems
 from .sensors import sensor_preset
 from .sources import SimulatedSourceConfig, SourceConfig
+from .sources.base import source_types
 
 SPECTROGRAM_FIELDS = ("n_fft", "f_min", "f_max", "db_min", "db_max", "window", "tukey_alpha", "width", "height")
 DEFAULT_DB_WINDOW = (-110.0, -40.0)
@@ -37,13 +45,13 @@ MAX_DECIMATE = 64
 @CameraConfig.register_subclass("spectrobot")
 @dataclass(kw_only=True)
 class SpectrobotCameraConfig(CameraConfig):
-    # where the samples come from (README: Sources); the default is the simulated sensor
+    # where the samples come from (docs/sources.md); the default is the simulated sensor
     source: SourceConfig = field(default_factory=SimulatedSourceConfig)
-    # up to three channels of the source in the image's R, G, B planes (default: source.channel, grey)
+    # up to three channels of the source in the image's R, G, B planes; unset: source.channel, in grey
     channels: list[int | str] | None = None
     # anti-aliased decimation before the spectrogram: the image is made at source.sample_rate / decimate
     decimate: int = 1
-    # the spectrogram (README: The spectrogram)
+    # the spectrogram (docs/reference.md, "The spectrogram")
     n_fft: int = 512  # FFT length, a power of two; hop n_fft/2 (50 percent overlap)
     f_min: float = 0.0  # Hz, bottom of the band shown
     f_max: float | None = None  # Hz, top of the band; None: the sensor preset's band top, else Nyquist
@@ -55,12 +63,14 @@ class SpectrobotCameraConfig(CameraConfig):
     fps: int | None = 30  # frames per second
     width: int | None = 224  # time columns
     height: int | None = 224  # frequency rows
-    # the sensor (README: Sensor presets): a preset fills the fields above and below that are left at None
-    sensor: str | None = None  # one of sensors.SENSORS, e.g. iepe_dragonfly
+    # the sensor preset (docs/reference.md, "Sensor presets"), which fills the fields above and below left
+    # unset: mems_accelerometer, iepe_accelerometer, iepe_load_cell, strain_gauge, iepe_dragonfly,
+    # passive_dragonfly, pzt_disk or contact_microphone
+    sensor: str | None = None
     sensitivity: float | None = None  # V per unit; applied only to sources that deliver volts
     unit: str | None = None  # the physical unit after the sensitivity conversion
     # the camera
-    raw_dir: Path | None = None  # keep every received sample, frame and delivery here (README: raw sidecar)
+    raw_dir: Path | None = None  # keep every received sample, frame and delivery here (the raw sidecar)
     warmup_s: float = 0.0  # extra time connect() waits after the first full frame
     blank: bool = False  # ablation: connect and stream as usual, but every frame is a constant image
     blank_level: int = 0  # the blank image's grey level, 0..255
@@ -92,7 +102,7 @@ class SpectrobotCameraConfig(CameraConfig):
         if not problems:
             problems += self._listen_problems()
         if problems:
-            raise ValueError("Invalid spectrobot camera config: " + "; ".join(problems))
+            raise ValueError(ERROR_PREFIX + "; ".join(problems))
 
     @property
     def sample_rate(self) -> float:
@@ -199,6 +209,9 @@ def source_names() -> list[str]:
     return list(SourceConfig.get_known_choices())  # type: ignore[attr-defined]
 
 
+ERROR_PREFIX = "Invalid spectrobot camera config: "
+
+
 def camera_config(values: Mapping[str, Any] | SpectrobotCameraConfig | None = None,
                   default_source: str | None = None) -> SpectrobotCameraConfig:
     """A camera config from a mapping as written in YAML or `--robot.cameras` (nested `source` included),
@@ -208,7 +221,7 @@ def camera_config(values: Mapping[str, Any] | SpectrobotCameraConfig | None = No
         return values
     raw = dict(values or {})
     if raw.pop("type", "spectrobot") != "spectrobot":
-        raise ValueError("Invalid spectrobot camera config: type must be spectrobot")
+        raise ValueError(ERROR_PREFIX + "type must be spectrobot")
     if default_source is not None:
         source = raw.get("source")
         if source is None:
@@ -216,22 +229,194 @@ def camera_config(values: Mapping[str, Any] | SpectrobotCameraConfig | None = No
         elif isinstance(source, Mapping) and "type" not in source:
             raw["source"] = {"type": default_source, **source}
     try:
-        return draccus.decode(SpectrobotCameraConfig, raw)
-    except (draccus.utils.ParsingError, TypeError) as exc:
-        raise ValueError(config_error_message(exc)) from None
+        with strict_numbers():
+            return draccus.decode(SpectrobotCameraConfig, raw)
+    except (ParsingError, TypeError) as exc:
+        raise ValueError(ERROR_PREFIX + config_error_message(exc, raw=raw)) from None
 
 
-def config_error_message(exc: BaseException) -> str:
-    """The useful line of a draccus failure: its decoding message (it names the field) or, when a config's
-    own check refused a value, that message (draccus wraps it in a ParsingError)."""
+def config_error_message(exc: BaseException, prefix: Sequence[str] = (), raw: Mapping[str, Any] | None = None) -> str:
+    """The one useful line of a draccus failure to decode a camera config, naming the setting (relative to
+    `prefix`, the camera's own key path) and what is allowed: a config's own check (which draccus wraps in a
+    ParsingError), a bool where a number belongs, an unknown setting (with the nearest name, or where it
+    belongs), an unknown or malformed source. `raw` is the camera mapping as given, when known."""
     chain: BaseException | None = exc
     while chain is not None:
-        if "are not valid for SpectrobotCameraConfig" in str(chain).splitlines()[0]:
-            return (f"{str(chain).splitlines()[0]}: the acquisition settings (sample_rate, channel, port, "
-                    "connection, ...) belong to the source, e.g. source: {type: simulated, sample_rate: 200000}")
-        if isinstance(chain, draccus.utils.DecodingError):
-            return str(chain).splitlines()[0].replace('"<class ', "").strip()
-        if not isinstance(chain, draccus.utils.ParsingError):
-            return str(chain)
+        if isinstance(chain, NotANumber):
+            where = _dotted(chain.key_path, prefix)
+            return f"{where}={chain.value!r} is invalid: it must be {chain.kind}, not true/false"
+        if isinstance(chain, DecodingError):
+            if (hint := _decoding_hint(chain, prefix, raw)) is not None:
+                return hint
+            if not (chain.message.startswith("Could not decode the value") and isinstance(chain.__cause__,
+                                                                                        DecodingError)):
+                where = _dotted(chain.key_path, prefix)
+                return (f"{where}: " if where else "") + chain.message.splitlines()[0].replace('"<class ', "").strip()
+        elif (text := str(chain)).startswith("Expected a dict for a choice class"):
+            given = text.rsplit(", got ", 1)[-1]
+            return (f"source={given!r} is invalid: give a mapping with the source's type, e.g. source: "
+                    f"{{type: teensy, port: /dev/ttyACM0}}; types: {', '.join(sorted(source_names()))}")
+        elif not isinstance(chain, ParsingError):
+            return str(chain).removeprefix(ERROR_PREFIX)
         chain = chain.__cause__ or chain.__context__
-    return str(exc)
+    return str(exc).removeprefix(ERROR_PREFIX)
+
+
+def _dotted(key_path: Sequence[str], prefix: Sequence[str]) -> str:
+    path = list(key_path)
+    if path[:len(prefix)] == list(prefix):
+        path = path[len(prefix):]
+    return "".join(f"[{p}]" if p.isdigit() else f".{p}" for p in path).removeprefix(".")
+
+
+def _field_names(cls: type) -> list[str]:
+    return [f.name for f in fields(cls) if f.init]
+
+
+def _nearest(name: str, names: Sequence[str]) -> str:
+    match = difflib.get_close_matches(name, names, n=1, cutoff=0.6)
+    return f"; did you mean {match[0]}?" if match else f" (settings: {', '.join(names)})"
+
+
+def _decoding_hint(error: DecodingError, prefix: Sequence[str], raw: Mapping[str, Any] | None) -> str | None:
+    """The message for an unknown setting or source type, with the nearest name and where a setting belongs."""
+    types = source_types()
+    if (m := re.match(r"Couldn't find a choice class for '(.*)' in .*SourceConfig", error.message)) is not None:
+        return (f"source.type={m[1]!r} is unknown{_nearest(m[1], sorted(types)).split(' (')[0]}; types: "
+                f"{', '.join(sorted(types))}")
+    m = re.match(r"The fields (.*) are not valid for (\w+)$", error.message)
+    if m is None:
+        return None
+    unknown = re.findall(r"`([^`]+)`", m[1])
+    camera_fields = _field_names(SpectrobotCameraConfig)
+    if m[2] == SpectrobotCameraConfig.__name__:
+        source = raw.get("source") if raw is not None else None
+        current = source.get("type", "simulated") if isinstance(source, Mapping) else "simulated"
+        hints = []
+        for name in unknown:
+            owners = [t for t, cls in types.items() if name in _field_names(cls)]
+            if owners:
+                owner = current if current in owners else sorted(owners)[0]
+                hints.append(f"{name} is not a camera setting: the acquisition settings belong to the source, put "
+                             f"`{name}` under `source: {{type: {owner}, ...}}`")
+            else:
+                hints.append(f"{name} is not a camera setting{_nearest(name, camera_fields)}")
+        return "; ".join(hints)
+    for type_name, cls in types.items():
+        if cls.__name__ == m[2]:
+            names = _field_names(cls)
+            return "; ".join(
+                f"source.{name} is not a setting of source type {type_name!r}"
+                + (f": `{name}` is the camera's own, put it beside `source`" if name in camera_fields
+                   else _nearest(name, names))
+                for name in unknown)
+    return None
+
+
+# ---- draccus decoding -----------------------------------------------------------------------------
+# Bools are refused where numbers belong only while a spectrobot config is decoded: LeRobot's own configs
+# keep draccus' behaviour (ACT's `replace_final_stride_with_dilation: int = False` relies on it).
+_strict_numbers: ContextVar[bool] = ContextVar("spectrobot_strict_numbers", default=False)
+
+
+@contextmanager
+def strict_numbers() -> Iterator[None]:
+    """Decode with draccus inside this block refusing a bool where an int or float belongs."""
+    token = _strict_numbers.set(True)
+    try:
+        yield
+    finally:
+        _strict_numbers.reset(token)
+
+
+class NotANumber(DecodingError):
+    """A YAML/command-line bool where an int or float belongs (draccus alone would make `true` a 1)."""
+
+    def __init__(self, key_path: Sequence[str], value: bool, kind: str) -> None:
+        super().__init__(key_path, f"{value!r} is true/false where {kind} belongs")
+        self.value, self.kind = value, kind
+
+
+def _decode_int(raw_value: Any, path: Sequence[str]) -> int:
+    """draccus' own int decoding, with bools refused in our configs."""
+    if isinstance(raw_value, bool) and _strict_numbers.get():
+        raise NotANumber(path, raw_value, "a whole number")
+    try:
+        if isinstance(raw_value, float):
+            raise ValueError(f"Expected an int, got a float: {raw_value}")
+        return int(raw_value)
+    except ValueError as exc:
+        raise DecodingError(path, f"Couldn't parse '{raw_value}' into an int") from exc
+
+
+def _decode_float(raw_value: Any, path: Sequence[str]) -> float:
+    """draccus' own float decoding, with bools refused in our configs."""
+    if isinstance(raw_value, bool) and _strict_numbers.get():
+        raise NotANumber(path, raw_value, "a number")
+    try:
+        return float(raw_value)
+    except (TypeError, ValueError) as exc:
+        raise DecodingError(path, f"Couldn't parse '{raw_value}' into a float") from exc
+
+
+def _decode_int_or_str(raw_value: Any, path: Sequence[str]) -> int | str:
+    """`int | str` (a channel or device: an index or a name) as draccus decodes the union, with bools refused
+    rather than turned into the name 'True' (in our configs)."""
+    if isinstance(raw_value, bool) and _strict_numbers.get():
+        raise NotANumber(path, raw_value, "an index or a name")
+    try:
+        return _decode_int(raw_value, path)
+    except (DecodingError, TypeError):
+        return str(raw_value)
+
+
+def _decode_camera(raw_value: Any, path: Sequence[str]) -> CameraConfig:
+    """LeRobot's `dict[str, CameraConfig]` values (`--robot.cameras`), decoded as draccus decodes them. A
+    refused spectrobot camera prints its one line first, then raises a DecodingError, which LeRobot's scripts
+    print as their own `error: ...` (several lines where the robot is optional, as in lerobot-rollout) and
+    exit on, instead of the traceback that draccus' wrapping of a ValueError would leave."""
+    if not (isinstance(raw_value, Mapping) and raw_value.get("type") == "spectrobot"):
+        return decode_choice_class(CameraConfig, raw_value, path)
+    try:
+        with strict_numbers():
+            return decode_choice_class(CameraConfig, raw_value, path)
+    except (ParsingError, TypeError, ValueError) as exc:
+        name = path[-1] if path else "tactile"
+        print(f"spectrobot: invalid camera {name!r}: {config_error_message(exc, prefix=path, raw=raw_value)}",
+              file=sys.stderr)
+        raise DecodingError(path, "invalid spectrobot camera (the line above says why)") from None
+
+
+def _refused_camera_line(exc: BaseException) -> str | None:
+    """Our one line for a draccus ParsingError that wraps a refused spectrobot camera config, else None."""
+    if not isinstance(exc, ParsingError):
+        return None
+    chain: BaseException | None = exc
+    while chain is not None:
+        if isinstance(chain, ValueError) and str(chain).startswith(ERROR_PREFIX):
+            return f"spectrobot: invalid camera: {str(chain).removeprefix(ERROR_PREFIX)}"
+        chain = chain.__cause__ or chain.__context__
+    return None
+
+
+def _excepthook(kind: type[BaseException], exc: BaseException, tb: Any, fallback: Any = sys.excepthook) -> None:
+    """A camera config that another config checks in its `__post_init__` (the sim env's `tactile`) reaches
+    LeRobot's parser as a ParsingError, which it does not catch: print our line and draccus' own, no traceback."""
+    if (line := _refused_camera_line(exc)) is None:
+        fallback(kind, exc, tb)
+        return
+    print(f"{line}\nerror: {exc}", file=sys.stderr)
+
+
+def _register_decoders() -> None:
+    draccus.decode.register(int, _decode_int)
+    draccus.decode.register(float, _decode_float)
+    draccus.decode.register(int | str, _decode_int_or_str)
+    draccus.decode.register(CameraConfig, _decode_camera)  # CameraConfig is only ever a dict value in LeRobot
+    get_decoding_fn.cache_clear()  # decoding functions made before now hold the old ones
+    if not getattr(sys.excepthook, "spectrobot", False):
+        _excepthook.spectrobot = True  # type: ignore[attr-defined]
+        sys.excepthook = _excepthook
+
+
+_register_decoders()

@@ -6,14 +6,17 @@ episodes (a `lerobot-eval --output_dir`, a rollout dataset's root):
     {"episode": 3, "true": "7_nuts", "chosen": "7_spacers", "success": false, "condition": "dragonfly"}
 
 `episode` is the number the dataset (or lerobot-eval) gives the episode: 0, 1, 2, ... in order.
-`chosen: null` means the box never reached a bin (grasp failure, dropped): a failure, and not part of the
-confusion matrix. Optional: `condition` (readers default it to the name of the file's folder), `seed`
-(the reset seed lerobot-eval gave the env), `steps` (control steps the episode ran).
+`chosen: null` means the box never reached a bin: a failure, and not part of the confusion matrix.
+Optional: `condition` (readers default it to the name of the file's folder), `seed` (the reset seed
+lerobot-eval gave the env), `steps` (control steps the episode ran), `lifted` (the box was ever lifted off
+the table: a box that was lifted but never reached a bin was "not delivered", one that was not is a grasp
+failure) and `peak_g` (the held box's largest vertical acceleration, in g: whether it was shaken).
 """
 
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -31,6 +34,8 @@ class EpisodeLabel:
     condition: str | None = None
     seed: int | None = None
     steps: int | None = None
+    lifted: bool | None = None
+    peak_g: float | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.episode, bool) or not isinstance(self.episode, int) or self.episode < 0:
@@ -51,10 +56,23 @@ class EpisodeLabel:
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 0):
                 raise ValueError(f"{name}={value!r} is invalid: it must be a whole number >= 0 or absent")
+        if self.lifted is not None and not isinstance(self.lifted, bool):
+            raise ValueError(f"lifted={self.lifted!r} is invalid: it must be true, false or absent")
+        if self.peak_g is not None and (isinstance(self.peak_g, bool) or not isinstance(self.peak_g, int | float)
+                                        or not math.isfinite(self.peak_g) or self.peak_g < 0):
+            raise ValueError(f"peak_g={self.peak_g!r} is invalid: it must be a finite number >= 0 or absent")
 
     @property
     def delivered(self) -> bool:
         return self.chosen is not None
+
+    @property
+    def fate(self) -> str:
+        """"delivered", "not delivered" (lifted, never released over a bin) or "grasp failure" (never
+        lifted); "not delivered" also when a label does not say whether the box was lifted."""
+        if self.delivered:
+            return "delivered"
+        return "grasp failure" if self.lifted is False else "not delivered"
 
     def to_json(self) -> str:
         values = {k: v for k, v in asdict(self).items() if v is not None or k == "chosen"}
@@ -68,11 +86,12 @@ def episodes_file(path: str | Path) -> Path:
 
 
 def write_episode(path: str | Path, episode: int, true: str, chosen: str | None, success: bool | None = None,
-                  condition: str | None = None, seed: int | None = None, steps: int | None = None) -> EpisodeLabel:
+                  condition: str | None = None, seed: int | None = None, steps: int | None = None,
+                  lifted: bool | None = None, peak_g: float | None = None) -> EpisodeLabel:
     """Append one episode's label to `path` (a folder or a .jsonl file), creating it if needed.
     `success` defaults to "delivered to the box's own bin"."""
     label = EpisodeLabel(episode, true, chosen, chosen == true if success is None else success, condition, seed,
-                         steps)
+                         steps, lifted, None if peak_g is None else round(float(peak_g), 3))
     target = episodes_file(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     with target.open("a", encoding="utf-8") as f:
@@ -103,14 +122,19 @@ def read_episodes(paths: str | Path | Iterable[str | Path]) -> list[EpisodeLabel
         paths = [paths]
     labels: list[EpisodeLabel] = []
     for file in find_episode_files(paths):
-        for number, line in enumerate(file.read_text(encoding="utf-8").splitlines(), start=1):
+        try:
+            text = file.read_text(encoding="utf-8")
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"{file}: not a UTF-8 text file of JSON lines ({exc.reason} at byte {exc.start})") from None
+        for number, line in enumerate(text.splitlines(), start=1):
             if not line.strip():
                 continue
             try:
                 values = json.loads(line)
                 if not isinstance(values, dict):
                     raise ValueError("each line must be a JSON object")
-                unknown = set(values) - {"episode", "true", "chosen", "success", "condition", "seed", "steps"}
+                unknown = set(values) - {"episode", "true", "chosen", "success", "condition", "seed", "steps", "lifted",
+                                          "peak_g"}
                 if unknown:
                     raise ValueError(f"unknown keys {sorted(unknown)}")
                 values.setdefault("condition", None)

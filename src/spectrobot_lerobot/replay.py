@@ -44,13 +44,39 @@ def deliveries(sessions: list[RawSession]) -> list[Delivery]:
     return out
 
 
-class SessionRenderer:
-    """Frames of one session at given newest indices, made by streaming its samples forward (a cache keeps
-    the recent ones, so a search may step back a little)."""
+class _ChannelStream:
+    """One channel's samples, read forward chunk by chunk (only the current chunk is in memory)."""
 
-    def __init__(self, session: RawSession, config: SpectrobotCameraConfig, cache: int = 4096) -> None:
+    def __init__(self, session: RawSession, channel: int) -> None:
+        self._chunks = iter(session.stream(channel))
+        self._data, self._first = np.empty(0), 0
+
+    def take(self, start: int, stop: int) -> list[tuple[np.ndarray, int]]:
+        """The known samples with indices in [start, stop), as (samples, first index) runs."""
+        out = []
+        while True:
+            end = self._first + len(self._data)
+            a, b = max(start, self._first), min(stop, end)
+            if b > a:
+                out.append((self._data[a - self._first:b - self._first], a))
+            if end >= stop:
+                return out
+            try:
+                self._data, self._first = next(self._chunks)
+            except StopIteration:
+                self._data, self._first = np.empty(0), end
+                return out
+
+
+class SessionRenderer:
+    """Frames of one session at given newest indices, made by streaming its samples forward chunk by chunk
+    (memory: one chunk per channel, whatever the recording's length). A cache keeps the recent frames, so a
+    search may step back a little; further back starts the stream over."""
+
+    def __init__(self, session: RawSession, config: SpectrobotCameraConfig, cache: int = 64) -> None:
         self.config = config
-        self._data = [session.samples(c) for c in range(len(session.channels))]
+        self._session = session
+        self._channels = len(session.channels)
         self._units = [c.unit for c in session.channels]
         self._cache: OrderedDict[tuple[int, ...], np.ndarray] = OrderedDict()
         self._size = cache
@@ -58,34 +84,38 @@ class SessionRenderer:
 
     def _restart(self) -> None:
         self._maker = FrameMaker(self.config, self._units)
-        self._pushed = [first for _, first in self._data]  # next source index to push, per channel
+        self._streams = [_ChannelStream(self._session, c) for c in range(self._channels)]
+        self._pushed: list[int | None] = [None] * self._channels  # next source index to push, per channel
 
     def image(self, newest: tuple[int, ...]) -> np.ndarray:
         """The frame showing every sample up to `newest` (per channel)."""
         if newest in self._cache:
             self._cache.move_to_end(newest)
             return self._cache[newest]
-        if any(n + 1 < p for n, p in zip(newest, self._pushed, strict=True)):
+        if any(p is not None and n + 1 < p for n, p in zip(newest, self._pushed, strict=True)):
             self._restart()  # further back than the stream: start over (rare: the cache covers searches)
-        for c, ((samples, first), n) in enumerate(zip(self._data, newest, strict=True)):
-            start, stop = self._pushed[c], n + 1
-            if stop > start:
-                chunk = samples[start - first: stop - first]
-                self._push_known(c, chunk, start)
-                self._pushed[c] = stop
+        for c, n in enumerate(newest):
+            start = self._pushed[c] if self._pushed[c] is not None else -(1 << 62)
+            if n + 1 > start:
+                for data, first in self._streams[c].take(start, n + 1):
+                    push_known(self._maker, data, first, c)
+                self._pushed[c] = n + 1
         image = self._maker.image()
         self._cache[newest] = image
         if len(self._cache) > self._size:
             self._cache.popitem(last=False)
         return image
 
-    def _push_known(self, channel: int, chunk: np.ndarray, start: int) -> None:
-        """Push a stretch of samples, skipping the NaN runs the device lost (the maker sees the gaps)."""
-        lost = np.isnan(chunk)
-        if not lost.any():
-            self._maker.push(chunk, start, channel)
-            return
-        edges = np.flatnonzero(np.diff(np.concatenate(([1], lost.view(np.int8), [1]))))
-        for a, b in zip(edges[::2], edges[1::2], strict=True):
-            if b > a:
-                self._maker.push(chunk[a:b], start + int(a), channel)
+
+def push_known(maker: FrameMaker, chunk: np.ndarray, start: int, channel: int) -> int:
+    """Push a stretch of samples, skipping the runs that are not finite (lost samples: NaN in a sidecar's
+    filled view, or a file's NaN/inf), so the maker sees them as gaps. Returns how many were skipped."""
+    lost = ~np.isfinite(chunk)
+    if not lost.any():
+        maker.push(chunk, start, channel)
+        return 0
+    edges = np.flatnonzero(np.diff(np.concatenate(([1], lost.view(np.int8), [1]))))
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        if b > a:
+            maker.push(chunk[a:b], start + int(a), channel)
+    return int(lost.sum())

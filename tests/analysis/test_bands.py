@@ -36,8 +36,9 @@ def test_bands_partition_the_rows_by_centre_frequency():
     assert sorted(rows) == list(range(112))  # every row in exactly one band
     centres = axes.row_centres_hz(s)
     for b in bands:
-        assert np.all(centres[b.rows] >= b.nominal_lo - 1e-9) or b.index == 0  # row 111's centre is ~25 Hz
-        assert np.all(centres[b.rows] < b.nominal_hi + (s.sample_rate / s.n_fft if b.index == 19 else 0))
+        # every band holds exactly the rows whose centre lies in [nominal_lo, nominal_hi): the lowest too
+        assert np.all(centres[b.rows] >= b.nominal_lo - 1e-9) and np.all(centres[b.rows] < b.nominal_hi), b
+        assert b.nominal_hi - b.nominal_lo == 500.0
         assert b.f_lo < b.f_hi
     assert bands[0].start > bands[-1].start  # the lowest band is at the bottom of the image
     assert axes.row_spacing_hz(s) == pytest.approx(257 * FS / 512 / 112)

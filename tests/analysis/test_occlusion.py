@@ -19,6 +19,7 @@ from lerobot.processor.converters import (
 )
 from lerobot.utils.constants import ACTION, OBS_STATE
 
+from spectrobot_lerobot.analysis.analyser import Analyser
 from spectrobot_lerobot.analysis.bands import column_groups, frequency_bands
 from spectrobot_lerobot.analysis.occlusion import occlude, occlusion_sensitivity
 from spectrobot_lerobot.analysis.predictor import ChunkPredictor
@@ -28,6 +29,10 @@ KEY = "observation.images.tactile"
 H, W, STEPS, DIMS = 32, 48, 5, 3
 ROWS, COLS = slice(10, 14), slice(20, 30)
 SETTINGS = SpectrogramSettings(sample_rate=20_000.0, n_fft=256, height=H, width=W)
+# What float32 rounding may leave of an occlusion the policy never sees, in normalised action units: the same
+# input in another row of a batch, or in a batch of another size, may take another BLAS kernel (another order
+# of the sums) on another CPU or thread count. A real sensitivity here is above 1e-3, an untouched one ~1e-7.
+ROUNDING = 1e-5
 
 
 class RowPolicy(torch.nn.Module):
@@ -93,8 +98,9 @@ def test_sensitivity_is_where_the_policy_looks_and_nowhere_else(sampling):
     inside = np.array([overlaps(b.rows, ROWS) for b in bands])
     assert 1 <= inside.sum() < len(bands)
     assert np.all(result.values[inside] > 1e-3)
-    np.testing.assert_array_equal(result.values[~inside], 0.0)
-    assert result.noise_floor == 0.0 and result.reference.shape == (STEPS, DIMS)
+    assert np.all(result.values[~inside] <= ROUNDING), result.values
+    # measured between the batches (the last one is smaller): rounding at most, never the occlusions
+    assert 0.0 <= result.noise_floor <= ROUNDING and result.reference.shape == (STEPS, DIMS)
     assert result.calls == int(np.ceil(len(bands) / 3)) and result.observations == len(bands) + result.calls
 
     groups = column_groups(W, 8)
@@ -103,7 +109,7 @@ def test_sensitivity_is_where_the_policy_looks_and_nowhere_else(sampling):
     grid = grid.reshape(len(bands), len(groups))
     expected = np.array([[overlaps(b.rows, ROWS) and overlaps(g, COLS) for g in groups] for b in bands])
     assert np.all(grid[expected] > 1e-4)
-    np.testing.assert_array_equal(grid[~expected], 0.0)
+    assert np.all(grid[~expected] <= ROUNDING), grid
 
 
 def test_without_the_fixed_noise_a_sampling_policy_would_show_sensitivity_everywhere():
@@ -113,8 +119,9 @@ def test_without_the_fixed_noise_a_sampling_policy_would_show_sensitivity_everyw
     predictor._noise = None  # what a naive loop does: every element samples its own noise
     bands = frequency_bands(SETTINGS, 1000.0)
     result = occlusion_sensitivity(predictor, observation(), KEY, [(b.rows, slice(None)) for b in bands],
-                                   torch.zeros(3, H, W))
+                                   torch.zeros(3, H, W), batch_size=4)
     assert np.all(result.values > 0.1)
+    assert result.noise_floor > 0.1  # the references of the batches differ: the floor measures it
 
 
 def test_distances_are_in_the_policys_normalised_action_units():
@@ -127,7 +134,9 @@ def test_distances_are_in_the_policys_normalised_action_units():
         predictor = ChunkPredictor(RowPolicy(), *pipelines(action_std=std))
         assert predictor.normalisation.startswith("MEAN_STD")
         values.append(occlusion_sensitivity(predictor, observation(), KEY, regions, torch.zeros(3, H, W)).values)
-    np.testing.assert_allclose(values[0], values[1], rtol=1e-6)
+    # relative for the real sensitivities, an absolute floor for the untouched bands' rounding
+    np.testing.assert_allclose(values[0], values[1], rtol=1e-6, atol=ROUNDING)
+    assert values[0].max() > 1e3 * ROUNDING
     pre, post = pipelines(action_std=5.0)
     policy = RowPolicy()
     obs = observation()
@@ -146,3 +155,20 @@ def test_occlude_fills_every_observation_step():
     mask = torch.ones(H, W, dtype=torch.bool)
     mask[ROWS, COLS] = False
     assert torch.equal(out[0][..., mask], image[..., mask])
+
+
+def test_the_analyser_runs_torchs_deterministic_algorithms_and_says_so_then_restores_the_setting():
+    predictor = ChunkPredictor(RowPolicy(), *pipelines(action_std=2.0))
+    bands = frequency_bands(SETTINGS, 1000.0)
+    before = torch.are_deterministic_algorithms_enabled()
+    analyser = Analyser(predictor, None, KEY, bands, column_groups(W, 8), torch.zeros(3, H, W), batch_size=4)
+    assert analyser.determinism.startswith("deterministic on CPU") and "of the order of the noise floor" in \
+        analyser.determinism
+    seen = []
+    with analyser:
+        seen.append(torch.are_deterministic_algorithms_enabled())
+        first = analyser.profile(observation()).sensitivity
+        again = analyser.profile(observation()).sensitivity
+    assert seen == [True] and torch.are_deterministic_algorithms_enabled() == before
+    np.testing.assert_array_equal(first, again)  # promised: the same numbers in the same process
+    assert analyser.noise_floor <= ROUNDING and analyser.calls == 2 * int(np.ceil(len(bands) / 3))

@@ -45,3 +45,25 @@ def test_an_unknown_source_type_is_a_usage_error_listing_the_allowed(capsys):
     assert run_main(main, ["--types=[webcam]"]) == 2
     err = capsys.readouterr().err
     assert "types=['webcam'] is invalid" in err and "simulated" in err and "opendaq" in err
+
+
+def test_snippets_quote_as_a_person_would_and_paste_back():
+    from spectrobot_lerobot.cli.common import cameras_snippet
+
+    camera = {"type": "spectrobot", "source": {"type": "opendaq", "connection": "daqref://device0", "channel": "AI0"}}
+    snippet = cameras_snippet(camera)
+    assert snippet == ("--robot.cameras=\"{tactile: {type: spectrobot, source: {type: opendaq, connection: "
+                       "'daqref://device0', channel: AI0}}}\"")
+    assert _config(snippet) == camera_config(camera)
+    risky = {"type": "spectrobot", "source": {"type": "soundcard", "device": "USB $HOME"}}
+    assert _config(cameras_snippet(risky)).source.device == "USB $HOME"  # nothing the shell would expand
+
+
+def test_a_type_that_finds_nothing_says_why(monkeypatch):
+    from spectrobot_lerobot.cli import find
+    from spectrobot_lerobot.sources.teensy import TeensySource
+
+    monkeypatch.setattr(TeensySource, "find", classmethod(lambda cls: []))
+    _, status = find.discover(["teensy"])
+    assert status["teensy"].startswith("nothing found: no serial port answered the Teensy's HELLO")
+    assert "SPECTROBOT_TEENSY_PORTS" in status["teensy"]

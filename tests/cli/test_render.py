@@ -83,3 +83,66 @@ def test_bad_settings_name_the_setting(argv, words, capsys, tmp_path, monkeypatc
     err = capsys.readouterr().err
     for w in words:
         assert w in err
+
+
+def write_multichannel(path, x: np.ndarray, rate: int, codec: str, fmt: str) -> None:
+    """(n, channels) samples written by PyAV in 4096-sample frames: packed (s16: interleaved, one plane) or
+    planar (s16p: one plane per channel)."""
+    layout = {2: "stereo", 3: "2.1"}[x.shape[1]]
+    pcm = np.round(np.clip(x, -1, 1) * 32767).astype(np.int16)
+    with av.open(str(path), "w") as container:
+        stream = container.add_stream(codec, rate=rate, layout=layout)
+        for i in range(0, len(pcm), 4096):
+            part = pcm[i:i + 4096]
+            data = np.ascontiguousarray(part.T if fmt == "s16p" else part.reshape(1, -1))
+            frame = av.AudioFrame.from_ndarray(data, format=fmt, layout=layout)
+            frame.sample_rate, frame.pts = rate, i
+            for packet in stream.encode(frame):
+                container.mux(packet)
+        for packet in stream.encode():
+            container.mux(packet)
+    with av.open(str(path)) as container:  # the layout the decoder really hands back is the one under test
+        frame = next(container.decode(audio=0))
+        assert frame.format.is_planar == (fmt == "s16p") and frame.layout.nb_channels == x.shape[1]
+
+
+LAYOUTS = {  # file, codec, frame format: what a decoder hands back
+    "packed WAV": ("x.wav", "pcm_s16le", "s16"),
+    "packed FLAC": ("x.flac", "flac", "s16"),
+    "planar NUT": ("x.nut", "pcm_s16le_planar", "s16p"),
+}
+
+
+@pytest.mark.parametrize("layout", sorted(LAYOUTS))
+def test_every_channel_of_a_packed_or_planar_file_renders_at_its_length_and_tone(layout, tmp_path):
+    name, codec, fmt = LAYOUTS[layout]
+    freqs = [1_000, 5_000, 11_000]
+    t = np.arange(2 * FS) / FS
+    x = np.stack([0.5 * np.sin(2 * np.pi * f * t) for f in freqs], axis=1)
+    write_multichannel(tmp_path / name, x, FS, codec, fmt)
+    out = tmp_path / "f.npy"
+    assert run_main(main, [f"--input={tmp_path / name}", f"--out={out}", "--progress=false",
+                           "--channels=[2, 0, 1]", "--camera={db_min: -100, db_max: 0}"]) == 0
+    frames = np.load(out)
+    assert frames.shape == (60, 224, 224, 3)  # 2 s, not 6 s: the channels are not run together
+    pcm = np.round(x * 32767) / 32767.0
+    config = SpectrobotCameraConfig(source=SimulatedSourceConfig(sample_rate=FS), db_min=-100, db_max=0)
+    expected = render_frame(config, [(pcm[:, 2], 0), (pcm[:, 0], 0), (pcm[:, 1], 0)])
+    np.testing.assert_array_equal(frames[-1], expected)  # each plane exactly its channel
+    for plane, f in enumerate([freqs[2], freqs[0], freqs[1]]):
+        rows = frames[-1][:, -50:, plane].mean(axis=1)
+        assert abs(int(np.argmax(rows)) - round(224 - f / 24_000 * 224)) <= 1, (plane, f)
+
+
+def test_a_channel_of_a_stereo_file_is_that_channel_alone(tmp_path):
+    t = np.arange(FS) / FS
+    x = np.stack([0.5 * np.sin(2 * np.pi * 1_000 * t), 0.5 * np.sin(2 * np.pi * 7_000 * t)], axis=1)
+    write_multichannel(tmp_path / "s.wav", x, FS, "pcm_s16le", "s16")
+    assert run_main(main, [f"--input={tmp_path / 's.wav'}", f"--out={tmp_path / 'r.png'}", "--channels=[1]",
+                           "--camera={db_min: -100, db_max: 0}"]) == 0
+    from PIL import Image
+
+    png = np.asarray(Image.open(tmp_path / "r.png"))
+    rows = png[:, -50:, 0].mean(axis=1)
+    assert abs(int(np.argmax(rows)) - round(224 - 7_000 / 24_000 * 224)) <= 1  # 7 kHz, not 1 kHz or 500 Hz
+    assert rows[round(224 - 1_000 / 24_000 * 224)] < 60 and rows[round(224 - 23_500 / 24_000 * 224)] < 60

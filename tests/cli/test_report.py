@@ -28,8 +28,10 @@ def write_plan(root):
         episode = 0
         successes = []
         for (true, chosen), n in plan.items():
-            for _ in range(n):
-                successes.append(write_episode(root / condition, episode, true, chosen).success)
+            for i in range(n):  # of the undelivered boxes, every third never left the table
+                lifted = chosen is not None or i % 3 != 0
+                successes.append(write_episode(root / condition, episode, true, chosen, lifted=lifted,
+                                               peak_g=2.0 if lifted and i % 2 == 0 else 0.4).success)
                 episode += 1
         eval_info = {"per_task": [{"task_group": "shake_sort", "task_id": 0, "metrics": {"successes": successes}}]}
         (root / condition / "eval_info.json").write_text(json.dumps(eval_info))
@@ -51,7 +53,7 @@ def test_labels_round_trip_and_bad_lines_name_file_and_line(tmp_path):
 
 def test_report_matches_scipy_counts_grasp_failures_and_draws_the_bars(tmp_path):
     write_plan(tmp_path / "runs")
-    result = run_script("spectrobot-report", str(tmp_path / "runs"), "--out", str(tmp_path / "out"))
+    result = run_script("spectrobot-report", f"--paths=[{tmp_path / 'runs'}]", f"--out={tmp_path / 'out'}")
     assert result.returncode == 0, result.stderr
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     conds = {c["condition"]: c for c in report["conditions"]}
@@ -63,10 +65,15 @@ def test_report_matches_scipy_counts_grasp_failures_and_draws_the_bars(tmp_path)
         ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
         assert (c["episodes"], c["successes"]) == (n, k)
         assert (c["ci_low"], c["ci_high"]) == (ci.low, ci.high)
-        assert c["grasp_failures"] == sum(v for (_, ch), v in plan.items() if ch is None)
+        undelivered = [v for (_, ch), v in plan.items() if ch is None]
+        assert c["grasp_failures"] == sum(len(range(0, v, 3)) for v in undelivered)  # never lifted
+        assert c["not_delivered"] == sum(v - len(range(0, v, 3)) for v in undelivered)  # lifted, never released
+        assert c["delivered"] == n - c["grasp_failures"] - c["not_delivered"]
         expected = [[plan.get((t, ch), 0) for ch in CONTENT_CLASSES] for t in CONTENT_CLASSES]
         assert c["confusion"]["counts"] == expected  # delivered episodes only
-        assert c["delivered"] == n - c["grasp_failures"]
+        shaken = sum(len(range(0, v, 2)) if ch is not None else len([i for i in range(0, v, 2) if i % 3])
+                     for (_, ch), v in plan.items())
+        assert (c["shaken"], c["shaken_of"]) == (shaken, n)
         assert f"{100 * k / n:5.1f} %" in result.stdout  # exact percentages: 75.0 %, not 75 %
     assert conds["dragonfly"]["per_class"]["7_nuts"]["successes"] == 12
     assert "7 metallic nuts     12/20   60.0 %" in result.stdout  # per-class rates, full class names
@@ -111,6 +118,41 @@ def test_held_out_episodes_are_matched_to_eval_info_by_their_seeds(tmp_path, cap
     (tmp_path / "eval_info.json").write_text(json.dumps({"per_task": [{"metrics": {"successes": [False, True]}}]}))
     assert run_main(main, [str(tmp_path), "--out", str(tmp_path)]) == 0
     assert "success differs in episode(s) 0, 1" in capsys.readouterr().out
+
+
+def test_the_old_positional_form_still_works(tmp_path):
+    write_plan(tmp_path / "runs")
+    result = run_script("spectrobot-report", str(tmp_path / "runs" / "blank"), "--out", str(tmp_path / "out"))
+    assert result.returncode == 0, result.stderr
+    assert [c["condition"] for c in json.loads((tmp_path / "out" / "report.json").read_text())["conditions"]] == [
+        "blank"]
+
+
+def test_labels_without_fates_count_undelivered_boxes_as_not_delivered(tmp_path, capsys):
+    write_episode(tmp_path, 0, "empty", None)  # an older label: lifted and peak_g unknown
+    assert run_main(main, [f"--paths=[{tmp_path}]", f"--out={tmp_path}"]) == 0
+    c = json.loads((tmp_path / "report.json").read_text())["conditions"][0]
+    assert (c["not_delivered"], c["grasp_failures"], c["shaken"]) == (1, 0, None)
+
+
+@pytest.mark.parametrize("args, message", [
+    ([], "paths is required"),
+    (["--confidence=1.5"], "confidence=1.5 is invalid"),
+    (["--confidence=true"], "confidence=True is invalid"),
+])
+def test_bad_arguments_are_one_line(tmp_path, capsys, args, message):
+    write_episode(tmp_path, 0, "empty", "empty")
+    paths = [] if message == "paths is required" else [f"--paths=[{tmp_path}]"]
+    assert run_main(main, paths + args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+
+
+def test_a_labels_file_that_is_not_utf8_is_named(tmp_path, capsys):
+    (tmp_path / EPISODES_FILENAME).write_bytes(b'{"episode": 0, "true": "\xff"}\n')
+    assert run_main(main, [f"--paths=[{tmp_path}]", f"--out={tmp_path}"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{tmp_path / EPISODES_FILENAME}: not a UTF-8 text file" in err[0], err
 
 
 def test_no_labels_is_a_usage_error(tmp_path, capsys):

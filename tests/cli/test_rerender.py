@@ -5,6 +5,7 @@ refused, naming the episode."""
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -27,12 +28,12 @@ CONDITIONS = {  # the paper's four, all made from one 200 kS/s recording
 }
 
 
-def record(root: Path, raw: Path, name: str, seed: int = 0) -> None:
+def record(root: Path, raw: Path, name: str, seed: int = 0, rate: int = 200_000, camera: str = "n_fft: 4096") -> None:
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_HOME": str(root / "hf")}
-    cameras = (f"{{tactile: {{type: spectrobot, source: {{type: sim_world, sample_rate: 200000}}, n_fft: 4096, "
+    cameras = (f"{{tactile: {{type: spectrobot, source: {{type: sim_world, sample_rate: {rate}}}, {camera}, "
                f"raw_dir: {raw}}}}}")
     out = subprocess.run([str(BIN / "lerobot-record"), "--robot.type=spectrobot_sim_so101",
-                          "--robot.sample_rate=200000", f"--robot.seed={seed}", f"--robot.cameras={cameras}",
+                          f"--robot.sample_rate={rate}", f"--robot.seed={seed}", f"--robot.cameras={cameras}",
                           "--teleop.type=spectrobot_sim_expert", f"--dataset.repo_id=local/{name}",
                           f"--dataset.root={root / name}", "--dataset.push_to_hub=false", "--dataset.single_task=t",
                           "--dataset.num_episodes=2", "--dataset.episode_time_s=2", "--dataset.reset_time_s=0.5",
@@ -49,10 +50,11 @@ def recording(tmp_path_factory) -> Path:
     return root
 
 
-def rerender(recording: Path, out: str, camera: str = "{}", raw: str = "raw"):
-    return run_script("spectrobot-rerender", f"--dataset.root={recording / 'rec'}", "--dataset.repo_id=local/rec",
-                      f"--raw_dir={recording / raw}", f"--out_root={recording / out}", f"--camera={camera}",
-                      "--progress=false")
+def rerender(recording: Path, out: str, camera: str = "{}", raw: str | Path = "raw", dataset: str = "rec",
+             *extra: str):
+    return run_script("spectrobot-rerender", f"--dataset.root={recording / dataset}",
+                      f"--dataset.repo_id=local/{dataset}", f"--raw_dir={recording / raw}",
+                      f"--out_root={recording / out}", f"--camera={camera}", "--progress=false", *extra)
 
 
 @pytest.mark.slow
@@ -113,3 +115,104 @@ def test_a_sidecar_of_another_recording_is_refused_naming_the_episode(recording)
     assert "episode 0: its" in result.stderr and "not reproduced by the raw sidecar" in result.stderr
     assert not (recording / "wrong").exists()  # nothing half-written is left
     shutil.rmtree(recording / "other", ignore_errors=True)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+def test_a_featureless_recording_is_refused_naming_the_ambiguous_episode(recording):
+    # all black: a dB window far above the signal, the case re-rendering exists for (2 s episodes, 0.5 s reset:
+    # each episode fits at about 16 places, and the episode order pins none)
+    record(recording, recording / "black_raw", "black", rate=20_000, camera="n_fft: 512, db_min: 200, db_max: 210")
+    result = rerender(recording, "black_out", "{db_min: -120, db_max: -40}", raw="black_raw", dataset="black")
+    assert result.returncode == 2, result.stderr[-3000:]
+    line = result.stderr.strip().splitlines()[-1]
+    found = re.match(r"spectrobot-rerender: error: episode 0: its (\d+) tactile frames match (\d+) placements", line)
+    assert found and int(found[1]) > 50 and int(found[2]) > 1, line
+    assert "featureless or periodic" in line and "Traceback" not in result.stderr
+    assert not (recording / "black_out").exists()
+
+
+def damage_chunk(raw: Path) -> None:
+    """Samples 0-499 of the first chunk changed, the file still a valid .npy of the same length."""
+    chunk = sorted(raw.glob("*/ch0/chunk-000000.npy"))[0]
+    x = np.load(chunk)
+    x[:500] = 0.0
+    np.save(chunk, x)
+
+
+def cut_frames_csv_mid_file(raw: Path) -> None:
+    path = next(raw.glob("*/frames.csv"))
+    lines = path.read_text().splitlines(keepends=True)
+    lines[5] = lines[5][:4] + "\n"
+    path.write_text("".join(lines))
+
+
+SIDECAR_ATTACKS = [  # (attack, how, exit status, words of the one error line)
+    ("damaged samples 0-499, re-rendered with n_fft 8192", damage_chunk, "{n_fft: 8192}", 1,
+     ["ch0/chunk-000000.npy", "changed after recording", "CRC-32"]),
+    ("frames.csv missing", lambda raw: next(raw.glob("*/frames.csv")).unlink(), "{}", 1, ["frames.csv: missing"]),
+    ("deliveries.csv missing", lambda raw: next(raw.glob("*/deliveries.csv")).unlink(), "{}", 1,
+     ["deliveries.csv: missing"]),
+    ("chunks.csv missing", lambda raw: next(raw.glob("*/ch0/chunks.csv")).unlink(), "{}", 1,
+     ["chunks.csv: missing"]),
+    ("ch0/ missing", lambda raw: shutil.rmtree(next(raw.glob("*/ch0"))), "{}", 1, ["ch0: missing"]),
+    ("meta.json not JSON", lambda raw: next(raw.glob("*/meta.json")).write_text("{not json"), "{}", 1,
+     ["meta.json: not readable JSON"]),
+    ("a truncated chunk", lambda raw: (lambda p: p.write_bytes(p.read_bytes()[:1000]))(
+        sorted(raw.glob("*/ch0/chunk-*.npy"))[3]), "{}", 1, ["chunk-000003.npy", "truncated"]),
+    ("frames.csv cut inside the file", cut_frames_csv_mid_file, "{}", 1, ["frames.csv: line 6"]),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+@pytest.mark.parametrize(("attack", "how", "camera", "code", "words"), SIDECAR_ATTACKS,
+                         ids=[a[0] for a in SIDECAR_ATTACKS])
+def test_a_damaged_sidecar_is_refused_in_one_line_naming_the_file(recording, tmp_path, attack, how, camera, code,
+                                                                    words):
+    raw = tmp_path / "raw"
+    shutil.copytree(recording / "raw", raw)
+    how(raw)
+    result = rerender(recording, f"out_{tmp_path.name}", camera, raw=raw)
+    assert result.returncode == code, result.stderr[-3000:]
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("spectrobot-rerender: error: "), result.stderr[-3000:]
+    for w in words:
+        assert w in lines[0], lines[0]
+    assert not (recording / f"out_{tmp_path.name}").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+def test_a_killed_recordings_cut_last_frame_row_is_dropped_not_refused(recording, tmp_path):
+    raw = tmp_path / "raw"
+    shutil.copytree(recording / "raw", raw)
+    path = next(raw.glob("*/frames.csv"))
+    path.write_text(path.read_text()[:-7])  # the last row cut mid-way, as a kill leaves it
+    result = rerender(recording, f"cut_{tmp_path.name}", raw=raw)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "2 episodes verified" in result.stdout
+
+
+@pytest.mark.parametrize("shape", [(224, 224, 3), (64, 224, 3), (37, 50, 3)])
+def test_the_thumbnails_bound_the_mean_grey_error_from_below(shape):
+    # what lets a lossy dataset's placements be searched on thumbnails without missing the true one
+    from spectrobot_lerobot.cli.rerender import thumbnail
+
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        a = rng.integers(0, 256, shape).astype(np.uint8)
+        b = np.clip(a.astype(int) + rng.integers(-6, 7, shape) * (rng.random(shape) < 0.3), 0, 255).astype(np.uint8)
+        for x, y in ((a, b), (a, rng.integers(0, 256, shape).astype(np.uint8))):
+            bound = np.abs(thumbnail(x) - thumbnail(y)).sum()
+            assert bound <= np.abs(x.astype(int) - y.astype(int)).mean() + 1e-9
+    assert np.abs(thumbnail(a) - thumbnail(np.zeros_like(a))).sum() == pytest.approx(a.mean())  # tight on a shift
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+def test_a_tolerance_places_the_episodes_through_the_thumbnails_as_exactly(recording):
+    # the lossy path (a codec's error allowed): candidates found on thumbnails, then checked on full frames
+    result = rerender(recording, "tolerant", "{}", "raw", "rec", "--tolerance=3")
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "2 episodes verified" in result.stdout and "mean grey error 0.000, tolerance 3" in result.stdout

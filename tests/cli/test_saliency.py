@@ -1,6 +1,7 @@
-"""spectrobot-saliency end to end: a tiny ACT trained for 3 steps by the stock lerobot-train on a generated
-dataset, analysed twice (deterministically), with its attention; a stock diffusion policy (occlusion only);
-bad settings refused with the setting named."""
+"""spectrobot-saliency end to end on the session's trained policy (tests/conftest.py `recipe`: the CPU
+recipe shortened, a tiny ACT trained 150 steps by the stock lerobot-train on 4 generated demonstrations):
+analysed twice (the same numbers: the tool promises it), with its attention; a stock diffusion policy
+(occlusion only); bad settings refused with the setting named."""
 
 from __future__ import annotations
 
@@ -12,55 +13,49 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from system_parts import DIFFUSERS, require_module
 
-from spectrobot_lerobot.analysis.bands import frequency_bands
+from spectrobot_lerobot.analysis.bands import column_groups, frequency_bands
 from spectrobot_lerobot.cli.saliency import main
 from spectrobot_lerobot.dsp.spectrogram import SpectrogramSettings
+from spectrobot_lerobot.episodes import EPISODES_FILENAME
 
-from .conftest import BIN, run_main, run_script
+from .conftest import run_main, run_script
 
-CAMERA = "{width: 64, height: 32, n_fft: 256}"
-SETTINGS = SpectrogramSettings(sample_rate=20_000.0, n_fft=256, width=64, height=32)
-# 4 bands, 2 time patches, frames 0, 15, 30 of each 1.5 s episode, maps at 1 s
-FAST = ["--band_hz=2500", "--patch_columns=32", "--map_time_s=1", "--progress=false", f"--camera={CAMERA}"]
+CAMERA = "{height: 64, n_fft: 512}"  # the recipe's tactile camera: 64 x 224
+SETTINGS = SpectrogramSettings(sample_rate=20_000.0, n_fft=512, height=64)
+# 4 bands, 2 time patches, frames 0 and 60 of each 4 s episode, maps at 1 s: few observations, every part
+FAST = ["--band_hz=2500", "--patch_columns=112", "--frame_stride=60", "--map_time_s=1", "--progress=false",
+        f"--camera={CAMERA}"]
+BANDS, PATCHES, FRAMES = len(frequency_bands(SETTINGS, 2500.0)), len(column_groups(224, 112)), [0, 60]
 
 
 @pytest.fixture(scope="module")
-def work(tmp_path_factory) -> Path:
+def work(recipe, tmp_path_factory) -> Path:
+    """A folder for this module's outputs, with the recipe's dataset and policy beside them."""
     work = tmp_path_factory.mktemp("saliency")
-    result = run_script("spectrobot-sim-dataset", f"--root={work / 'dataset'}", "--episodes=2", "--episode_time_s=1.5",
-                        f"--camera={CAMERA}", "--top_height=32", "--top_width=64", "--jobs=1", "--progress=false")
-    assert result.returncode == 0, result.stderr[-3000:]
-    env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_HOME": str(work / "hf")}
-    train = subprocess.run(
-        [str(BIN / "lerobot-train"), "--dataset.repo_id=local/shake_sort", f"--dataset.root={work / 'dataset'}",
-         "--policy.type=act", "--policy.device=cpu", "--policy.pretrained_backbone_weights=null",
-         "--policy.push_to_hub=false", "--policy.dim_model=64", "--policy.dim_feedforward=128",
-         "--policy.n_encoder_layers=1", "--policy.n_vae_encoder_layers=1", "--policy.chunk_size=10",
-         "--policy.n_action_steps=10", "--steps=3", "--batch_size=2", "--num_workers=0", "--wandb.enable=false",
-         f"--output_dir={work / 'train'}"], capture_output=True, text=True, timeout=300, env=env)
-    assert train.returncode == 0, train.stderr[-3000:]
+    (work / "dataset").symlink_to(recipe.dataset, target_is_directory=True)
+    (work / "policy").symlink_to(recipe.policy, target_is_directory=True)
     return work
 
 
 def checkpoint(work: Path) -> Path:
-    return work / "train" / "checkpoints" / "last" / "pretrained_model"
+    return work / "policy"
 
 
-def saliency(work: Path, out: str, *extra: str) -> dict:
-    """The tool as a process of its own (the console script's main)."""
-    args = [f"--policy.path={checkpoint(work)}", f"--dataset.root={work / 'dataset'}", f"--out={work / out}", *FAST,
-            *extra]
-    result = subprocess.run([sys.executable, "-m", "spectrobot_lerobot.cli.saliency", *args], capture_output=True,
-                            text=True, timeout=300, env={**os.environ, "HF_HUB_OFFLINE": "1"})
-    assert result.returncode == 0, result.stderr[-3000:]
-    assert "act policy, 2 episodes, 4 bands of 2500 Hz" in result.stdout
-    return json.loads((work / out / "saliency.json").read_text())
+def saliency_args(work: Path, out: str) -> list[str]:
+    return [f"--policy.path={checkpoint(work)}", f"--dataset.root={work / 'dataset'}", f"--out={work / out}", *FAST]
 
 
 @pytest.fixture(scope="module")
 def act_runs(work) -> tuple[dict, dict]:
-    return saliency(work, "act1"), saliency(work, "act2")
+    """The tool twice: as a process of its own (the console script's main), then in this process."""
+    result = subprocess.run([sys.executable, "-m", "spectrobot_lerobot.cli.saliency", *saliency_args(work, "act1")],
+                            capture_output=True, text=True, timeout=300, env={**os.environ, "HF_HUB_OFFLINE": "1"})
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "act policy, 4 episodes, 4 bands of 2500 Hz" in result.stdout
+    assert run_main(main, saliency_args(work, "act2")) == 0
+    return tuple(json.loads((work / out / "saliency.json").read_text()) for out in ("act1", "act2"))
 
 
 def without_timing(result: dict) -> dict:
@@ -68,32 +63,42 @@ def without_timing(result: dict) -> dict:
         "policy": {**result["policy"], "path": None}, "out": None}
 
 
-@pytest.mark.timeout(600)
+@pytest.mark.timeout(900)  # the first to ask for the session's `recipe` runs it
 def test_a_trained_act_runs_end_to_end_deterministically(work, act_runs):
     first, second = act_runs
     assert json.dumps(without_timing(first), sort_keys=True) == json.dumps(without_timing(second), sort_keys=True)
     bands = frequency_bands(SETTINGS, 2500.0)
     assert [b["rows"] for b in first["bands"]] == [[b.start, b.stop] for b in bands]
     assert first["policy"]["type"] == "act" and first["policy"]["chunk_shape"] == [10, 6]
-    assert first["method"]["normalisation"].startswith("MEAN_STD") and first["method"]["noise_floor"] < 1e-9
+    assert first["method"]["normalisation"].startswith("MEAN_STD")
+    # the same numbers twice (promised: torch's deterministic mode); between batches of other sizes, rounding only
+    assert first["method"]["determinism"].startswith("deterministic on CPU (torch.use_deterministic_algorithms)")
+    # float32 rounding (an absolute floor) or a sliver of the sensitivities, never a spread of its own
+    assert first["method"]["noise_floor"] <= 1e-5 + 1e-3 * max(max(e["profile"]) for e in first["episodes"])
+    assert [e["episode"] for e in first["episodes"]] == [0, 1, 2, 3]
     for e in first["episodes"]:
-        assert e["frames"] == [0, 15, 30] and e["time_s"] == [0.0, 0.5, 1.0]
+        assert e["frames"] == FRAMES and e["time_s"] == [f / 30 for f in FRAMES]
         sens = np.asarray(e["sensitivity"])
-        assert sens.shape == (3, 4) and np.all(np.isfinite(sens)) and np.all(sens >= 0) and sens.max() > 0
+        assert sens.shape == (len(FRAMES), BANDS) and np.all(np.isfinite(sens)) and np.all(sens >= 0)
+        assert sens.max() > 0
         np.testing.assert_allclose(e["profile"], sens.mean(axis=0))
-    assert len(first["maps"]) == 2  # one per class present (empty, 7 spacers), at 1 s
+    classes = [json.loads(line)["true"] for line in (work / "dataset" / EPISODES_FILENAME).read_text().splitlines()]
+    firsts = sorted(classes.index(c) for c in set(classes))  # no episode succeeds: each class's first is mapped
+    assert [m["episode"] for m in first["maps"]] == firsts and len(firsts) >= 2
     for m in first["maps"]:
-        assert m["frame"] == 30 and np.asarray(m["sensitivity"]).shape == (4, 2)
-        assert np.asarray(m["attention"]).shape == (1, 2)  # ResNet layer4 of a 32 x 64 image
-    for name in ("class_profiles.png", "episode_profiles.png", "map_episode000_frame0030.png"):
+        assert m["frame"] == 30 and np.asarray(m["sensitivity"]).shape == (BANDS, PATCHES)
+        assert np.asarray(m["attention"]).shape == (2, 7)  # ResNet layer4 of a 64 x 224 image
+        assert (work / "act1" / f"map_episode{m['episode']:03d}_frame0030.png").stat().st_size > 10_000
+    for name in ("class_profiles.png", "episode_profiles.png"):
         assert (work / "act1" / name).stat().st_size > 10_000
     t = first["timing"]
-    assert t["observations"] == 2 * 3 * (4 + 1) + 2 * (8 + 1) and t["ms_per_observation"] > 0
+    assert t["observations"] == 4 * len(FRAMES) * (BANDS + 1) + len(firsts) * (BANDS * PATCHES + 1)
+    assert t["ms_per_observation"] > 0
 
 
 def test_attention_profiles_are_shares_of_softmax_weights(act_runs):
     result = act_runs[0]
-    assert result["attention"]["available"] and result["attention"]["token_rows"] == [[0, 32]]
+    assert result["attention"]["available"] and result["attention"]["token_rows"] == [[0, 32], [32, 64]]
     for e in result["episodes"]:
         a = e["attention"]
         assert all(0 < s < 1 for s in a["share"])
@@ -104,20 +109,21 @@ def test_attention_profiles_are_shares_of_softmax_weights(act_runs):
 
 def test_classes_average_successful_episodes_only(work, act_runs, capsys):
     labels = act_runs[0]["labels"]
-    assert labels["report"][0]["episodes"] == 2 and labels["report"][0]["successes"] == 0  # 1.5 s: still grasping
+    assert labels["report"][0]["episodes"] == 4 and labels["report"][0]["successes"] == 0  # 4 s: still shaking
     for entry in act_runs[0]["classes"].values():
         assert entry["sensitivity"]["n"] == 0 and entry["episodes"] == []
-    assert sorted(sum((c["left_out_unsuccessful"] for c in act_runs[0]["classes"].values()), [])) == [0, 1]
+    assert sorted(sum((c["left_out_unsuccessful"] for c in act_runs[0]["classes"].values()), [])) == [0, 1, 2, 3]
 
     good = work / "good_labels.jsonl"
     lines = [json.loads(line) for line in (work / "dataset" / "spectrobot_episodes.jsonl").read_text().splitlines()]
     good.write_text("".join(json.dumps({**d, "chosen": d["true"], "success": True}) + "\n" for d in lines))
     out = work / "good"
     code = run_main(main, [f"--policy.path={checkpoint(work)}", f"--dataset.root={work / 'dataset'}",
-                           f"--out={out}", f"--labels={good}", "--occluder=mean", "--maps_per_class=0", *FAST])
+                           f"--out={out}", f"--labels={good}", "--occluder=mean", "--maps_per_class=0",
+                           "--episodes=[0,1]", *FAST])
     assert code == 0, capsys.readouterr().err[-2000:]
     result = json.loads((out / "saliency.json").read_text())
-    assert result["method"]["occluder"] == "mean: the per-pixel mean image of the 6 analysed frames"
+    assert result["method"]["occluder"] == f"mean: the per-pixel mean image of the {2 * len(FRAMES)} analysed frames"
     for e in result["episodes"]:
         entry = result["classes"][e["class"]]
         assert entry["episodes"] == [e["episode"]] and entry["sensitivity"]["n"] == 1
@@ -128,37 +134,41 @@ def test_classes_average_successful_episodes_only(work, act_runs, capsys):
 
 
 def test_a_diffusion_policy_gets_the_occlusion_analysis_and_a_clear_word_on_attention(work, capsys):
-    pytest.importorskip("diffusers", reason="LeRobot's diffusion policy needs lerobot[diffusion]")
+    require_module("diffusers", "diffusers, which LeRobot's diffusion policy needs", DIFFUSERS)
     from lerobot.datasets import LeRobotDataset
     from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
-    from lerobot.policies.factory import make_policy, make_pre_post_processors
+    from lerobot.policies.factory import dataset_to_policy_features, make_policy, make_pre_post_processors
 
     ds = LeRobotDataset("local/shake_sort", root=work / "dataset")
+    # the tactile image and the state: LeRobot's diffusion wants every image input of one shape
+    inputs = {k: f for k, f in dataset_to_policy_features(ds.meta.features).items()
+              if k in ("observation.state", "observation.images.tactile")}
     cfg = DiffusionConfig(device="cpu", crop_shape=None, down_dims=(16, 32), diffusion_step_embed_dim=16, n_groups=4,
                           num_inference_steps=2, horizon=8, n_action_steps=4, pretrained_backbone_weights=None,
-                          spatial_softmax_num_keypoints=8, push_to_hub=False)
+                          spatial_softmax_num_keypoints=8, push_to_hub=False, input_features=inputs)
     policy = make_policy(cfg, ds_meta=ds.meta)
     pre, post = make_pre_post_processors(cfg, dataset_stats=ds.meta.stats)
     path = work / "diffusion"
     for part in (policy, pre, post):
         part.save_pretrained(path)
     code = run_main(main, [f"--policy.path={path}", f"--dataset.root={work / 'dataset'}", f"--out={work / 'diff'}",
-                           "--maps_per_class=0", *FAST])
+                           "--maps_per_class=0", "--episodes=[0]", *FAST])
     captured = capsys.readouterr()
     assert code == 0, captured.err[-2000:]
     assert "attention: not available: policy type 'diffusion' has no attention" in captured.out
     result = json.loads((work / "diff" / "saliency.json").read_text())
     assert not result["attention"]["available"] and "diffusion" in result["attention"]["reason"]
     assert result["method"]["sampling"] == "one fixed noise draw for every input"
-    assert result["method"]["noise_floor"] < 1e-9  # the same noise for every element: no sampling spread
     sens = np.asarray(result["episodes"][0]["sensitivity"])
-    assert sens.shape == (3, 4) and np.all(np.isfinite(sens)) and sens.max() > 0
+    assert sens.shape == (len(FRAMES), BANDS) and np.all(np.isfinite(sens)) and sens.max() > 0
+    # the same noise for every element: float rounding between batches, no sampling spread (that is ~1)
+    assert result["method"]["noise_floor"] <= 1e-5 + 1e-3 * sens.max()
 
 
 @pytest.mark.parametrize(("args", "message"), [
     (["--band_hz=10"], "band_hz=10.0 is invalid: it must be at least one image row"),
-    (["--camera={width: 64, height: 64, n_fft: 256}"], "is 32 rows x 64 columns but --camera gives 64 x 64"),
-    (["--episodes=[5]"], "episodes=[5] are invalid: the dataset has episodes 0..1"),
+    (["--camera={height: 32, n_fft: 512}"], "is 64 rows x 224 columns but --camera gives 32 x 224"),
+    (["--episodes=[5]"], "episodes=[5] are invalid: the dataset has episodes 0..3"),
     (["--occluder=grey"], "occluder='grey' is invalid: allowed ['blank', 'mean']"),
     (["--image_key=observation.images.wrist"], "image_key='observation.images.wrist' is not an image input"),
 ])
@@ -173,3 +183,71 @@ def test_required_settings_are_named(capsys):
     assert run_main(main, ["--out=x"]) == 2
     err = capsys.readouterr().err
     assert "policy.path is required" in err and "dataset.root is required" in err
+
+
+def policy_folder(tmp: Path, config: str | None, weights: bool = True) -> Path:
+    path = tmp / "policy"
+    path.mkdir()
+    if config is not None:
+        (path / "config.json").write_text(config)
+    if weights:
+        (path / "model.safetensors").write_bytes(b"\0" * 16)
+    return path
+
+
+POLICY_ATTACKS = [  # (attack, config.json, weights present, words of the one error line)
+    ("config.json that is not JSON", "{type: act,,", True, ["config.json is not JSON"]),
+    ("config.json naming no type", "[1, 2]", True, ["config.json names no policy type"]),
+    ("a bare non-ACT config.json", '{"type": "diffusion"}', False, ["holds no trained weights (model.safetensors)"]),
+    ("no config.json", None, True, ["is not a pretrained_model folder (no config.json)"]),
+]
+
+
+@pytest.mark.parametrize(("attack", "config", "weights", "words"), POLICY_ATTACKS, ids=[a[0] for a in POLICY_ATTACKS])
+def test_a_policy_folder_that_is_no_trained_policy_is_one_error_line(tmp_path, attack, config, weights, words):
+    dataset = tmp_path / "dataset"
+    (dataset / "meta").mkdir(parents=True)
+    (dataset / "meta" / "info.json").write_text("{}")  # refused before the dataset is read
+    path = policy_folder(tmp_path, config, weights)
+    result = run_script("spectrobot-saliency", f"--policy.path={path}", f"--dataset.root={dataset}",
+                        f"--out={tmp_path / 'never'}", *FAST)
+    assert result.returncode == 2, result.stderr[-3000:]
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("spectrobot-saliency: error: "), result.stderr[-3000:]
+    for w in words:
+        assert w in lines[0], lines[0]
+    assert not (tmp_path / "never").exists()  # nothing downloaded, built or written
+
+
+def test_no_episodes_is_refused_before_anything_is_written(tmp_path):
+    result = run_script("spectrobot-saliency", f"--policy.path={tmp_path}", f"--dataset.root={tmp_path}",
+                        f"--out={tmp_path / 'empty'}", *FAST, "--episodes=[]")
+    assert result.returncode == 2, result.stderr[-3000:]
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "episodes=[] is invalid" in lines[0], result.stderr
+    assert not (tmp_path / "empty").exists()
+
+
+@pytest.mark.timeout(900)  # the first to ask pays for the session's training
+def test_a_policy_trained_on_other_images_is_refused_naming_both_shapes(work):
+    # the recipe's policy saw 64 x 224 tactile images; this dataset's are 224 x 224 (its top camera is the same)
+    made = run_script("spectrobot-sim-dataset", f"--root={work / 'big'}", "--episodes=1", "--episode_time_s=1",
+                      "--camera={n_fft: 512}", "--top_height=48", "--top_width=64", "--box_spread=0", "--jobs=1",
+                      "--progress=false")
+    assert made.returncode == 0, made.stderr[-3000:]
+    result = run_script("spectrobot-saliency", f"--policy.path={checkpoint(work)}", f"--dataset.root={work / 'big'}",
+                        f"--out={work / 'big_out'}", *FAST[:-1], "--camera={n_fft: 512}")
+    assert result.returncode == 2, result.stderr[-3000:]
+    line = result.stderr.strip().splitlines()[-1]
+    assert "trained on observation.images.tactile images of 3 x 64 x 224" in line and "holds 3 x 224 x 224" in line
+    assert not (work / "big_out").exists()
+
+
+@pytest.mark.timeout(900)  # the first to ask pays for the session's training
+def test_labels_that_are_not_utf8_are_refused_naming_the_file(work, capsys):
+    labels = work / "latin1.jsonl"
+    labels.write_bytes('{"episode": 0, "true": "caf\xe9"}\n'.encode("latin-1"))
+    code = run_main(main, [f"--policy.path={checkpoint(work)}", f"--dataset.root={work / 'dataset'}",
+                           f"--out={work / 'latin'}", *FAST, f"--labels={labels}"])
+    err = capsys.readouterr().err
+    assert code == 2 and f"labels {labels}: not UTF-8 text" in err, err

@@ -27,6 +27,7 @@ def dataset(tmp_path_factory):
     return root
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(300)
 def test_frames_states_and_actions_are_the_envs(dataset):
     from lerobot.datasets import LeRobotDataset
@@ -52,6 +53,7 @@ def test_frames_states_and_actions_are_the_envs(dataset):
     env.close()
 
 
+@pytest.mark.slow
 def test_one_label_per_episode_numbered_like_the_dataset(dataset):
     labels = read_episodes([dataset])
     env = ShakeSortEnv()

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import time
 
 import numpy as np
 import pytest
+from system_parts import XVFB, require_program
 
 from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig
 from spectrobot_lerobot.cli import figures, view
@@ -69,8 +69,8 @@ def test_view_rejects_an_unknown_output_type(tmp_path, capsys):
     assert "out=" in capsys.readouterr().err
 
 
-@pytest.mark.skipif(shutil.which("Xvfb") is None, reason="Xvfb is not installed (.ci/run installs Debian's xvfb)")
 def test_the_live_window_runs_on_a_real_x_server(tmp_path):
+    require_program(XVFB[0], "an X server for the live window", XVFB[1])
     display = f":{90 + os.getpid() % 9}"
     xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "1280x1024x24", "-nolisten", "tcp"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -81,7 +81,7 @@ def test_train_rollout_and_eval_outputs(workdir: Path):
     assert result["overall"]["n_episodes"] == 1 and "pc_success" in result["overall"]
     labels = read_episodes([workdir / "eval"])
     assert len(labels) == 1 and labels[0].chosen is None and not labels[0].success  # 3 steps learn nothing
-    assert (labels[0].episode, labels[0].seed) == (0, 1000)  # numbered like eval's own episodes
+    assert (labels[0].episode, labels[0].seed) == (1000, 1000)  # held out: the dataset holds episodes 0, 1
     from spectrobot_lerobot.cli.report import build_report
 
     assert build_report([str(workdir / "eval")])["eval_info_checks"][0]["agrees"]

@@ -17,6 +17,10 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
+from spectrobot_lerobot.dsp import render_spectrogram
+
 OPENDAQ_TESTS = Path(__file__).resolve().parents[1] / "opendaq"
 if str(OPENDAQ_TESTS) not in sys.path:
     sys.path.insert(0, str(OPENDAQ_TESTS))
@@ -24,7 +28,8 @@ if str(OPENDAQ_TESTS) not in sys.path:
 from opendaq_netns import WRAPPER, in_private_netns  # noqa: E402
 from opendaq_server import OpenDAQServer  # noqa: E402
 
-__all__ = ["WRAPPER", "Endpoint", "Leftovers", "OpenDAQServer", "endpoint", "in_private_netns", "listening_sockets"]
+__all__ = ["WRAPPER", "Endpoint", "Leftovers", "OpenDAQServer", "assert_shows_the_sine", "endpoint", "in_private_netns",
+           "listening_sockets"]
 
 #: SDK 3.40.3 leaks this many fds (epoll, eventfd, timerfd) per removed native-configuration device
 SDK_FDS_LEAKED_PER_REMOVAL = 3
@@ -36,6 +41,18 @@ ENDPOINTS = {
     "garbage": ("while True:\n    c = s.accept()[0]; conns.append(c)\n"  # answers, but not in openDAQ's protocol
                 "    c.sendall(b'HTTP/1.1 400 Bad Request\\r\\n\\r\\n' * 64)"),
 }
+
+
+def assert_shows_the_sine(frame: np.ndarray, rate: float, frequency: float, amplitude: float = 1.0,
+                          columns: int = 8, **window: float) -> None:
+    """`frame`'s newest columns show the server's sine where the spectrogram definition puts it (within a
+    row) at its level (within 3 grey levels): a frame of the stream, not merely some frame."""
+    t = np.arange(int(rate * 0.5)) / rate
+    ideal = render_spectrogram(amplitude * np.sin(2 * np.pi * frequency * t), rate, width=frame.shape[1], **window)
+    got, want = (f[:, -columns:, 0].astype(np.float64).mean(axis=1) for f in (frame, ideal))
+    assert abs(int(np.argmax(got)) - int(np.argmax(want))) <= 1, (np.argmax(got), np.argmax(want))
+    assert abs(got.max() - want.max()) <= 3.0, (got.max(), want.max())
+    assert 40 < want.max() < 215  # the sine sits inside the dB window: the check can tell a level
 
 
 @dataclass

@@ -17,11 +17,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig, frame_clock
+from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig, frame_clock, render_spectrogram
 from spectrobot_lerobot import camera as camera_module
 from spectrobot_lerobot.errors import DeviceNotConnectedError, SourceConfigError, SourceLostError
 from spectrobot_lerobot.sources import SimulatedSourceConfig, open_sources
 from spectrobot_lerobot.sources.base import Source, Subscription
+from spectrobot_lerobot.sources.simulated import SimulatedSignal
 
 
 def spectrobot_threads() -> list[str]:
@@ -30,6 +31,21 @@ def spectrobot_threads() -> list[str]:
 
 def open_fds() -> int:
     return len(os.listdir("/proc/self/fd"))
+
+
+def assert_read_equals_the_offline_render(cam: SpectrobotCamera, width: int, channel: int = 0) -> None:
+    """`cam.read()` of a simulated seed-0 source is the offline render of the samples it covers."""
+    for _ in range(5):  # the frame read and the info of that frame (a newer one may land in between)
+        frame = cam.read()
+        with cam._cond:
+            if cam._frame is frame:
+                info = cam._info
+                break
+    else:
+        pytest.fail("no read() frame stayed the newest long enough to be checked")
+    first = cam._maker.engine.origin
+    x = SimulatedSignal(0, 20_000).generate(channel, first, info.newest_index + 1 - first)
+    np.testing.assert_array_equal(frame, render_spectrogram(x, 20_000.0, width=width))
 
 
 @pytest.fixture
@@ -92,7 +108,7 @@ def test_a_failed_connect_on_a_shared_source_leaves_the_other_camera_streaming(m
             second.connect()
         assert open_sources() == {("simulated", "seed=0"): 1}
         assert sum(len(s) for s in first._source._subs.values()) == 1  # no orphan subscription
-        assert first.read() is not None
+        assert_read_equals_the_offline_render(first, width=32)  # its stream goes on, sample for sample
     finally:
         first.disconnect()
 
@@ -229,6 +245,7 @@ def test_a_slow_opening_device_does_not_block_other_devices(monkeypatch, clean):
     slow.disconnect()
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(120)
 def test_a_thousand_connect_disconnect_cycles_leak_nothing(clean):
     cam = SpectrobotCamera(SpectrobotCameraConfig(width=16, height=16, n_fft=64))
@@ -243,9 +260,6 @@ def test_a_thousand_connect_disconnect_cycles_leak_nothing(clean):
 def test_frames_still_equal_the_offline_render_under_a_cpu_burner():
     import subprocess
     import sys
-
-    from spectrobot_lerobot import render_spectrogram
-    from spectrobot_lerobot.sources.simulated import SimulatedSignal
 
     burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
     cam = SpectrobotCamera(SpectrobotCameraConfig(width=64))

@@ -23,19 +23,20 @@ from opendaq_fixtures import (
     WRAPPER,
     Leftovers,
     OpenDAQServer,
+    assert_shows_the_sine,
     endpoint,
     in_private_netns,
     listening_sockets,
     native_threads,
     open_fds,
 )
+from system_parts import OPENDAQ, require_module
 
 from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig
 from spectrobot_lerobot.errors import SourceConfigError, SourceConnectionError, SourceLostError, StreamFormatError
 from spectrobot_lerobot.sources import OpenDAQSourceConfig, SampleBlock, acquire_source, release_source
 from spectrobot_lerobot.sources.opendaq import OpenDAQSource, close_idle_devices, kept_devices
 
-pytest.importorskip("opendaq")
 pytestmark = pytest.mark.timeout(120, method="thread")  # a hang inside the SDK holds the GIL
 
 RATE = 20_000.0
@@ -44,6 +45,8 @@ PORT_WARM, PORT_ABSENT, PORT_SILENT, PORT_GARBAGE, PORT_OTHER = 7433, 7434, 7435
 PREFIXES = ("daq.lt://, daq.nd://, daq.ns://, daq.opcua://, daq.simulator://, daq.ws://, daqref://, "
             "miniaudio://")
 SERVER_ARGS = ("--rate", "20000", "--frequency", "2000", "--py-rate", "20000", "--py-frequency", "3000")
+PY_SINE_HZ = 3_000.0  # SERVER_ARGS' PySine (amplitude 1.0)
+WINDOW = {"n_fft": 512, "db_min": -70, "db_max": 40}
 NOT_CONNECTED = ("openDAQ device '{connection}' is not connected (ConfigurationStatus=Reconnecting, "
                  "StreamingStatus_OpenDAQNativeStreaming_1=Reconnecting); openDAQ keeps reconnecting")
 
@@ -51,13 +54,14 @@ NOT_CONNECTED = ("openDAQ device '{connection}' is not connected (ConfigurationS
 def camera(connection: str, channel: str = "PySine", rate: float = RATE, **source: Any) -> SpectrobotCamera:
     return SpectrobotCamera(SpectrobotCameraConfig(
         source=OpenDAQSourceConfig(connection=connection, channel=channel, sample_rate=rate, **source),
-        n_fft=512, db_min=-70, db_max=40, width=32))  # width 32: a 0.4 s history, so connect() is quick
+        **WINDOW, width=32))  # width 32: a 0.4 s history, so connect() is quick
 
 
 @pytest.fixture(scope="module", autouse=True)
 def warm_sdk() -> None:
     """Refuse to run outside the private netns; then use the SDK once, so that what it opens once per
     process (modules, workers, the fds of a first failed connect) is in every row's 'before'."""
+    require_module(*OPENDAQ)  # a skip here, a failure in CI
     if not in_private_netns():
         pytest.fail(f"openDAQ rows create openDAQ Instances: run them in a private network namespace:\n  {WRAPPER}",
                     pytrace=False)
@@ -384,13 +388,14 @@ def test_two_cameras_on_one_signal_both_leaving_detach_its_reader(server: OpenDA
         second.disconnect()
         assert len(ai0.connections) == 0  # the SDK's signal has no reader left
         assert [c.name for c in source._channels.values()] == ["PySine"]
-        assert keeper.read_latest() is not None
+        assert_shows_the_sine(keeper.read(), RATE, PY_SINE_HZ, **WINDOW)  # the keeper's stream goes on
     finally:
         for cam in (keeper, first, second):
             if cam.is_connected:
                 cam.disconnect()
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(300, method="thread")
 def test_a_thousand_connect_disconnect_cycles_keep_fds_and_threads_flat(server: OpenDAQServer,
                                                                         clean: Leftovers) -> None:
@@ -428,7 +433,7 @@ def test_a_kept_device_whose_server_restarted_while_idle_connects_again(server: 
     cam.connect()
     try:
         assert time.monotonic() - start < 3.0
-        assert cam.read_latest() is not None
+        assert_shows_the_sine(cam.read(), RATE, PY_SINE_HZ, **WINDOW)  # the restarted server's stream
     finally:
         cam.disconnect()
 

@@ -42,6 +42,7 @@ from spectrobot_lerobot.sources import (
 from spectrobot_lerobot.sources.teensy import TeensySource
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "teensy"))  # the fake device's helpers
+from system_parts import CC, missing  # noqa: E402
 from teensy_fakes import FakeDevice, assert_exact, build, compiler, indices  # noqa: E402
 
 pytestmark = pytest.mark.timeout(120)
@@ -78,7 +79,7 @@ def clean() -> Iterator[None]:
 def fake_binary(tmp_path_factory: pytest.TempPathFactory) -> Path:
     cc = compiler()
     if cc is None:
-        pytest.skip("no host C compiler (cc) to build the fake device")
+        missing("a host C compiler (cc) to build the fake device", CC[1])
     return build(tmp_path_factory.mktemp("teensy-faults"), cc)["fake_device"]
 
 
@@ -456,6 +457,7 @@ def test_a_teensy_in_its_handshake_blocks_no_other_camera(clean, plug):
     assert errors[0] is not errors[1]
 
 
+@pytest.mark.slow
 def test_a_thousand_connect_disconnect_cycles_leak_nothing(clean, plug):
     fake = plug()
     cam = SpectrobotCamera(SpectrobotCameraConfig(

@@ -11,8 +11,12 @@ from collections.abc import Iterator
 import pytest
 from opendaq_netns import WRAPPER, in_private_netns
 from opendaq_server import OpenDAQServer
+from system_parts import OPENDAQ, require_module
 
-pytest.importorskip("opendaq")
+
+@pytest.fixture(scope="session", autouse=True)
+def opendaq_sdk() -> None:
+    require_module(*OPENDAQ)  # a skip here, a failure in CI
 
 
 @pytest.fixture(scope="session")

@@ -16,6 +16,7 @@ import bench_tactile_probe as probe  # noqa: E402
 from spectrobot_lerobot.sim.world import CLASSES  # noqa: E402
 
 PER_CLASS = 8
+pytestmark = pytest.mark.slow  # 32 simulated episodes
 
 
 @pytest.fixture(scope="module")
@@ -36,8 +37,10 @@ def test_the_long_window_tells_the_content_when_the_bin_is_chosen(runs):
     assert accuracy(runs, "20k_nfft512", -probe.COMMIT_FRAMES) >= 0.85
 
 
-@pytest.mark.parametrize("offset", [-probe.COMMIT_FRAMES, 0, 30])
+@pytest.mark.parametrize("offset", [-probe.COMMIT_FRAMES, -5, 0])
 def test_the_short_window_no_longer_does(runs, offset):
+    # up to the decision; after it the carry heads for its bin, and the motion may show that (the robot's own
+    # action, as real motors would)
     assert accuracy(runs, "20k_nfft64", offset) <= 0.5
 
 

@@ -3,6 +3,7 @@ episodes inferred from LeRobot's control loops, one label per episode, numbered 
 
 from __future__ import annotations
 
+import logging
 import subprocess
 import sys
 import time
@@ -16,6 +17,7 @@ from spectrobot_lerobot.sim import SpectrobotSimExpert, SpectrobotSimExpertConfi
 from spectrobot_lerobot.sim.robot import SpectrobotSimSO101Config
 from spectrobot_lerobot.sim.world_source import SimWorldSourceConfig
 from spectrobot_lerobot.sources import open_sources
+from spectrobot_lerobot.sources.simulated import SimulatedSourceConfig
 
 FPS = 30
 
@@ -130,6 +132,17 @@ def test_a_robot_reconnects_to_the_same_world_its_camera_hears(tmp_path):
             robot.disconnect()
     finally:
         teleop.disconnect()
+
+
+@pytest.mark.parametrize("source, warned", [(SimWorldSourceConfig(), False), (SimulatedSourceConfig(), True)])
+def test_a_tactile_camera_that_does_not_hear_the_box_is_warned_about_at_connect(tmp_path, caplog, source, warned):
+    robot, _ = make(tmp_path, tactile=SpectrobotCameraConfig(source=source, width=32))
+    with caplog.at_level(logging.WARNING, logger="spectrobot_lerobot.sim.robot"):
+        robot.connect()
+        robot.disconnect()
+    lines = [r.getMessage() for r in caplog.records if "does not hear the box" in r.getMessage()]
+    assert lines == ([f"spectrobot: camera 'tactile' on {robot} has source type 'simulated', which does not hear "
+                      "the box; the gripper's sensor is source: {type: sim_world}"] if warned else [])
 
 
 def test_expert_without_its_robot_says_which_world_is_missing():

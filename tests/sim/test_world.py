@@ -16,7 +16,10 @@ from spectrobot_lerobot.sim.expert import (
     GRASP_Z,
     HOVER_Z,
     PHASE_NAMES,
+    SHAKE_CYCLES,
+    SHAKE_HZ,
     SHAKE_M,
+    SHAKE_S,
     Plan,
     expert_action,
     expert_point,
@@ -188,16 +191,42 @@ def test_the_expert_is_content_blind_until_the_decision():
                                   np.array([a for a, _, _ in runs[0].actions[decision:]]))  # then the bin differs
 
 
-def test_the_carry_sounds_the_same_for_every_bin_for_its_first_second():
-    # the motors (whine and noise follow the joint speeds) must not tell the bin before the short window
-    # could: for one second after the carry starts, every content gives the same joint speed magnitudes
-    runs = [run_episode(2, content=c) for c in CLASSES]
-    t = runs[0].relative()
-    window = np.flatnonzero((t >= runs[0].plan.decision) & (t < runs[0].plan.decision + 1.05))
-    reference = np.array(runs[0].speeds)[window]
-    assert reference[:, 0].max() > 20  # the pan really moves
-    for run in runs[1:]:
-        np.testing.assert_allclose(np.array(run.speeds)[window], reference, atol=1e-6)
+def test_the_carry_heads_for_its_bin_from_its_first_frame():
+    # the decision is the robot's own action: from the carry's first control step on, the pan moves towards
+    # the content's bin, and the four bins' carries differ at once
+    runs = [run_episode(2, content=c, record_steps=True) for c in CLASSES]
+    decision = math.ceil(runs[0].plan.decision * 30 - 1e-9)
+    start = np.array([a for a, _, _ in runs[0].actions])[decision - 1, 0]
+    for run in runs:
+        pans = np.array([a for a, _, _ in run.actions])[decision: decision + 45, 0]
+        side = np.sign(run.plan.carry_pan_deg(run.episode.content, run.episode.origin))
+        assert side * (pans[1] - start) > 0, run.episode.content  # towards its bin at the first step
+        assert np.all(side * np.diff(pans) >= -1e-9), run.episode.content  # and never back
+    firsts = {round(float(np.array([a for a, _, _ in r.actions])[decision + 5, 0]), 6) for r in runs}
+    assert len(firsts) == len(CLASSES)
+
+
+def test_from_the_lift_on_the_timeline_is_the_same_for_every_episode():
+    # what the arm does next follows from where it is in the lift: only the durations before it vary
+    plans = [Plan.draw(0, i) for i in range(20)]
+    tails = {tuple(round(d, 12) for d in p.durations[PHASE_NAMES.index("lift"):]) for p in plans}
+    assert len(tails) == 1
+    assert len({round(p.start("lift"), 9) for p in plans}) == 20  # the reach, descent and grasp vary
+    assert len({round(p.shake_m, 9) for p in plans}) == 20  # and the shake's amplitude
+    assert {p.shake_hz for p in plans} == {SHAKE_HZ}
+    assert pytest.approx(SHAKE_CYCLES) == SHAKE_S * SHAKE_HZ
+
+
+def test_the_shake_starts_as_the_lift_ends_and_stops_after_its_cycles(runs):
+    run = runs[0]
+    t = np.array(run.times) - run.episode.start_time
+    z = np.array([expert_point(run.episode, tt, 0)[2] for tt in run.times])
+    lift_end, shake_end = run.plan.end("lift"), run.plan.end("shake")
+    shaking = (np.abs(z - CARRY_Z) > 0.002) & (t >= lift_end) & (t < run.plan.end("hold"))
+    assert lift_end < t[shaking].min() < lift_end + 0.3  # moving within the amplitude's ramp: no still pause
+    assert shake_end - 0.3 < t[shaking].max() < shake_end
+    crossings = np.flatnonzero(np.diff(np.sign(z[(t > lift_end) & (t < shake_end)] - CARRY_Z)) > 0)
+    assert len(crossings) in (SHAKE_CYCLES - 1, SHAKE_CYCLES)  # upward crossings: one per cycle
 
 
 def test_contents_set_the_impacts(runs):

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from system_parts import PORTAUDIO, PULSEAUDIO, missing
 
 from spectrobot_lerobot.sources import soundcard  # registers the source type (importable without sounddevice)
 
@@ -67,8 +68,8 @@ class AlsaHome:
 def alsa(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[AlsaHome]:
     try:
         sd = soundcard.portaudio()
-    except ImportError as exc:
-        pytest.skip(f"the sound-card tests need sounddevice and libportaudio2: {exc}")
+    except (ImportError, OSError) as exc:
+        missing(f"PortAudio and sounddevice for the sound-card tests ({exc})", PORTAUDIO)
     home = tmp_path / "home"
     (home / ".config" / "pulse").mkdir(parents=True)
     (home / ".config" / "pulse" / "client.conf").write_text("autospawn = no\n")
@@ -177,8 +178,7 @@ class PulseServer:
 @pytest.fixture
 def pulse_factory(tmp_path: Path) -> Iterator:
     if PULSE_BIN is None or shutil.which("parec") is None or not PULSE_PLUGIN.exists():
-        pytest.skip("needs pulseaudio, parec and ALSA's pulse plugin "
-                    "(apt-get install pulseaudio pulseaudio-utils libasound2-plugins)")
+        missing("pulseaudio, parec and ALSA's pulse plugin for the paced sound-card tests", PULSEAUDIO)
     servers: list[PulseServer] = []
 
     def make(*modules: str | list[str]) -> PulseServer:

@@ -12,6 +12,7 @@ from scipy import signal
 from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig
 from spectrobot_lerobot.cli.listen import ListenConfig, Listener, Sonifier, main, resampler_for
 from spectrobot_lerobot.sources.base import open_sources
+from spectrobot_lerobot.sources.simulated import SimulatedSignal, SimulatedSourceConfig
 from spectrobot_lerobot.sources.soundcard import SoundcardSourceConfig
 
 TONE_HZ, SOURCE_RATE, OUT_RATE = 30_000, 192_000, 48_000
@@ -177,14 +178,36 @@ def test_listen_divides_the_tone_into_an_alsa_file_sink(rig, capsys):
     assert np.sqrt(np.mean(steady ** 2)) == pytest.approx(0.5 / np.sqrt(2), rel=0.05)
 
 
-@pytest.mark.slow
-def test_listen_plays_60_s_without_a_dropout(rig, capsys):
-    with pytest.raises(SystemExit) as exit_:
-        main([*ARGS, "--seconds=60"])
-    out = capsys.readouterr()
-    assert exit_.value.code == 0, out.err
-    assert "0 lost samples played as silence, 0 output underflows, 0 clipped" in out.out
-    _check_played(rig.played, 60.0, 0.5)
+def test_sixty_seconds_of_stream_play_without_a_dropout_in_simulated_time(alsa):
+    """60 s of a sensor's stream through the whole chain, in simulated time: the unpaced simulated source
+    into ALSA's file plugin over `null` (both as fast as the chain runs), through PortAudio. What was played
+    is the offline sonification of the same 60 s, sample for sample: no block lost, repeated or reordered,
+    no filter restarted. (Keeping up with real time is the paced tests' part, above and below.)"""
+    played = alsa.add_file_sink("fast_speaker")
+    alsa.refresh()
+    camera = SpectrobotCameraConfig(source=SimulatedSourceConfig(seed=4, paced=False), n_fft=512)
+    cfg = ListenConfig(camera=camera, output="fast_speaker", output_rate=OUT_RATE, gain_db=20)
+    listener = Listener(cfg)
+    listener.start()
+    try:
+        deadline = time.monotonic() + 240  # a hang, not a speed: 60 s of stream take a few seconds here
+        while listener.played < 60 * OUT_RATE and listener.error is None:
+            assert time.monotonic() < deadline, f"played {listener.played / OUT_RATE:.1f} s of 60"
+            time.sleep(0.05)
+    finally:
+        listener.stop()
+    assert listener.error is None and listener.filled == 0 and listener.restarts == 0
+    y = np.fromfile(played, "<f4").reshape(-1, 2)
+    assert np.array_equal(y[:, 0], y[:, 1])
+    y = y[:, 0]
+    rate = camera.sample_rate
+    x = SimulatedSignal(4, rate).generate(0, 0, int((len(y) / OUT_RATE + 1) * rate))  # from its first sample
+    want = Listener(cfg).sonifier.process(x).astype(np.float32)
+    assert np.abs(want[:OUT_RATE]).max() > 0.05  # a signal to compare, not silence
+    start = int(np.flatnonzero(np.abs(y) > 0)[0]) - int(np.flatnonzero(np.abs(want) > 0)[0])  # after the prefill
+    n = len(y) - start
+    assert n >= 59 * OUT_RATE  # less what is in flight when the stream closes
+    np.testing.assert_allclose(y[start:], want[:n], rtol=0, atol=1e-6 * np.abs(want[:n]).max())
 
 
 def test_the_listener_shares_the_cameras_connection(rig):

@@ -36,15 +36,21 @@ def test_levels_sit_inside_the_default_db_window(fs):
 
 
 def test_paced_source_delivers_real_time_and_contiguous_blocks():
+    # bounds that hold on a busy machine: never ahead of the wall clock (a starved reader thread only
+    # delivers later, and then catches up); "not behind" is a generous deadline, not a timed assertion
     src = acquire_source(SourceSpec("simulated", "seed=1", {"sample_rate": 20_000.0, "paced": True}), SimulatedSource)
     try:
+        opened = time.monotonic()
         sub = src.subscribe(3)
-        time.sleep(0.5)
-        blocks = sub.read(timeout=0.1)
+        blocks = []
+        while sum(len(b.data) for b in blocks) < 0.25 * 20_000:
+            assert time.monotonic() - opened < 30, "a paced source stopped delivering"
+            blocks += sub.read(timeout=0.1)
+        assert src._t0 is not None
+        due = (time.monotonic() - src._t0) * 20_000  # what the wall clock allows since the stream started
     finally:
         release_source(src)
-    n = sum(len(b.data) for b in blocks)
-    assert 0.3 * 20_000 < n < 0.8 * 20_000
+    assert blocks[-1].end_index <= due  # real time, never ahead (unpaced, it would be far ahead)
     assert all(a.end_index == b.first_index for a, b in zip(blocks, blocks[1:], strict=False))
     first = blocks[0]
     np.testing.assert_array_equal(first.data, SimulatedSignal(1, 20_000).generate(3, first.first_index,

@@ -6,6 +6,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from system_parts import CC, missing
 from teensy_fakes import FakeDevice, build, compiler
 
 
@@ -14,7 +15,7 @@ def c_build(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """The fake device and a shared library of spectrobot_frame.c, both warning-free."""
     cc = compiler()
     if cc is None:
-        pytest.skip("no host C compiler (cc) to build the fake device")
+        missing("a host C compiler (cc) to build the fake device", CC[1])
     return build(tmp_path_factory.mktemp("teensy-c"), cc)
 
 

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import ctypes
 import os
-import shutil
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+from system_parts import ARM_GCC, require_program
 from teensy_fakes import C_SOURCES, FIRMWARE, TEST_RING_SLOTS
 
 from spectrobot_lerobot.sources import teensy_protocol as tp
@@ -111,11 +111,7 @@ def test_the_ring_discards_whole_frames_and_flags_the_next(lib: ctypes.CDLL):
 
 
 def test_portable_c_builds_for_cortex_m7(tmp_path: Path):
-    gcc = shutil.which("arm-none-eabi-gcc")
-    if gcc is None:
-        print("SKIP reason: arm-none-eabi-gcc not installed (Debian: apt-get install --no-install-recommends "
-              "gcc-arm-none-eabi); the Cortex-M7 build check did not run")
-        pytest.skip("arm-none-eabi-gcc is not installed: Cortex-M7 build check skipped")
+    gcc = require_program(ARM_GCC[0], "the ARM compiler for the Cortex-M7 build check", ARM_GCC[1])
     flags = ["-mcpu=cortex-m7", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv5-d16", "-ffreestanding", "-std=c99",
              "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic"]
     for source in C_SOURCES:

@@ -54,7 +54,8 @@ def markdown(result: dict[str, Any]) -> str:
     m = result["method"]
     lines = [f"Policy `{result['policy']['path']}` ({result['policy']['type']}), dataset `{result['dataset']['root']}`,"
              f" {len(result['episodes'])} episodes; occluder {m['occluder']}; {m['normalisation']}; "
-             f"every {m['frame_stride']}th frame.", "",
+             f"every {m['frame_stride']}th frame; noise floor {m['noise_floor']:.2g}; "
+             f"{m.get('determinism', 'determinism not stated')}.", "",
              "Occlusion sensitivity (L2 change of the action chunk, normalised units), mean ± sd over the "
              "successful episodes of each class:", "", "| band (Hz) " + head, rule]
     for i, b in enumerate(bands):

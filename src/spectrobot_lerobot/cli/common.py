@@ -11,6 +11,7 @@ messages are the configs' own.
 from __future__ import annotations
 
 import dataclasses
+import os
 import shlex
 import sys
 from collections.abc import Callable, Mapping
@@ -18,8 +19,9 @@ from typing import Any, NoReturn
 
 import draccus
 import yaml
+from draccus.argparsing import ArgumentParser
 
-from ..config import SpectrobotCameraConfig, config_error_message
+from ..config import SpectrobotCameraConfig, config_error_message, strict_numbers
 from ..errors import DeviceNotConnectedError, SourceConfigError, StreamFormatError
 
 
@@ -27,13 +29,84 @@ class CliError(Exception):
     """A usage error: printed as `PROG: error: ...`, exit status 2."""
 
 
+DEBUG_ENV = "SPECTROBOT_DEBUG"
+_debug = False
+
+
+def take_debug(argv: list[str]) -> list[str]:
+    """`argv` without `--debug[=true|false]`, which asks for the traceback of an error (as SPECTROBOT_DEBUG=1)."""
+    global _debug
+    _debug = False
+    kept = []
+    for arg in argv:
+        name, _, value = arg.partition("=")
+        if name == "--debug":
+            _debug = value.lower() not in ("false", "0", "no")
+        else:
+            kept.append(arg)
+    return kept
+
+
+def debugging() -> bool:
+    return _debug or os.environ.get(DEBUG_ENV, "").lower() not in ("", "0", "false", "no")
+
+
 def parse_config(cls: type, argv: list[str] | None) -> Any:
     """`cls` parsed from the command line with draccus; an invalid value becomes a CliError carrying the
     config's own message (draccus wraps it in a ParsingError)."""
+    argv = take_debug(list(sys.argv[1:] if argv is None else argv))
     try:
-        return draccus.parse(cls, args=argv)
+        return tool_parser(cls).parse_args(argv)
     except (draccus.utils.ParsingError, ValueError, TypeError) as exc:
         raise CliError(config_error_message(exc)) from None
+
+
+# ---- help -------------------------------------------------------------------------------------
+WHOLE = {"camera": "the whole camera as one mapping, e.g. \"{n_fft: 64, source: {type: teensy, port: /dev/ttyACM0}}\"",
+         "source": "the whole source as one mapping, e.g. \"{type: teensy, port: /dev/ttyACM0}\""}
+
+
+class ToolParser(ArgumentParser):
+    """draccus' parser, decoding with bools refused where numbers belong (as the camera config refuses them)."""
+
+    def _postprocessing(self, parsed_args: Any) -> Any:
+        with strict_numbers():
+            return super()._postprocessing(parsed_args)
+
+
+def tool_parser(cls: type) -> ArgumentParser:
+    """draccus' parser for `cls`, its help tidied to read like LeRobot's: each option once, the mapping
+    options explained, the source type's real default, each source's group titled by its type."""
+    from ..sources.base import SourceConfig, source_types
+
+    parser = ToolParser(config_class=cls)
+    seen: set[tuple[str, ...]] = set()
+    for group in parser.parser._action_groups:
+        for action in list(group._group_actions):
+            key = tuple(action.option_strings)
+            if key in seen:  # a choice field is wrapped twice: once as the choice, once as its dataclass
+                group._group_actions.remove(action)
+                continue
+            seen.add(key)
+            name = key[0].removeprefix("--") if key else ""
+            if (action.help or "").startswith("Config file for "):
+                last = name.rsplit(".", 1)[-1]
+                action.help = WHOLE.get(last, f"all of {last}'s settings as one mapping")
+            elif "(default: " in (action.help or ""):  # the field's own words say it better than the value
+                action.help += "%(default).0s"  # a zero-width use of the default: argparse adds no second one
+            elif name.endswith("source.type"):
+                action.help = "the source's backend; each takes its own settings, listed under its type below"
+                action.default = SourceConfig.default_choice_name()
+    names = {c.__name__: t for t, c in source_types().items()}
+    for group in parser.parser._action_groups:
+        kind = (group.title or "").split(" ", 1)[0]
+        if kind in names:
+            group.title = f"source: {{type: {names[kind]}}}"
+            group.description = (source_types()[names[kind]].__doc__ or "").strip().splitlines()[0]
+        elif kind == SourceConfig.__name__:
+            group.title = "source"
+            group.description = "where the samples come from; the default is the simulated sensor"
+    return parser
 
 
 # ---- snippets ----------------------------------------------------------------------------------
@@ -44,7 +117,9 @@ def flow(value: Any) -> str:
 
 def cameras_snippet(config: Mapping[str, Any], name: str = "tactile") -> str:
     """A ready-to-paste `--robot.cameras=...` argument for one camera config mapping."""
-    return "--robot.cameras=" + shlex.quote(flow({name: dict(config)}))
+    text = flow({name: dict(config)})
+    # YAML quotes strings with ' : double quotes keep them readable where the shell would expand nothing
+    return "--robot.cameras=" + (f'"{text}"' if not set(text) & set('"$`\\!') else shlex.quote(text))
 
 
 def config_mapping(config: SpectrobotCameraConfig) -> dict[str, Any]:
@@ -104,16 +179,31 @@ def check_video_frames(root: Any) -> None:
 
 
 def run_tool(prog: str, body: Callable[[], int | None]) -> NoReturn:
-    """Run a tool's body; usage errors exit 2, device errors 1, each as one `prog: error: ...` line."""
+    """Run a tool's body; usage errors exit 2, device and file errors 1, each as one `prog: error: ...` line
+    (the traceback too with `--debug` or SPECTROBOT_DEBUG=1)."""
+    from ..sidecar import SidecarError
+
     try:
         code = body() or 0
     except CliError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        code = 2
-    except (DeviceNotConnectedError, SourceConfigError, StreamFormatError, TimeoutError, OSError) as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        code = 1
+        code = _fail(prog, exc, 2)
+    except (DeviceNotConnectedError, SourceConfigError, StreamFormatError, TimeoutError, OSError,
+            SidecarError) as exc:
+        code = _fail(prog, exc, 1)
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         code = 130
+    except Exception as exc:  # anything else (a device library's own error, a bug): still one line
+        code = _fail(prog, exc, 1, f"{type(exc).__name__}: ")
     sys.exit(code)
+
+
+def _fail(prog: str, exc: BaseException, code: int, prefix: str = "") -> int:
+    if debugging():
+        import traceback
+
+        traceback.print_exception(exc, file=sys.stderr)
+    text = " ".join(str(exc).split()) or type(exc).__name__  # one line, whatever the message holds
+    hint = "" if not prefix or debugging() else f" (--debug or {DEBUG_ENV}=1 for the traceback)"
+    print(f"{prog}: error: {prefix}{text}{hint}", file=sys.stderr)
+    return code

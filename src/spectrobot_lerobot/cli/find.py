@@ -31,7 +31,7 @@ NOT_LISTED = ("sim_world",)  # found through its robot, not on this machine
 
 @dataclass
 class FindConfig:
-    # source types to ask (default: all but sim_world, which the simulated robot provides)
+    # source types to ask, e.g. [teensy, soundcard]; empty: all but sim_world (the simulated robot's own)
     types: list[str] = field(default_factory=list)
     json: bool = False  # print one JSON document instead of text
 
@@ -40,6 +40,17 @@ class FindConfig:
         unknown = [t for t in self.types if t not in known]
         if unknown:
             raise ValueError(f"types={unknown} is invalid: allowed {', '.join(known)}")
+
+
+# why a backend found nothing, and what to try
+NOTHING_FOUND = {
+    "soundcard": "PortAudio lists no audio input (is the card plugged in? `python -m sounddevice` shows what "
+                 "PortAudio sees)",
+    "teensy": "no serial port answered the Teensy's HELLO (plugged in, flashed with firmware/teensy41_ads8688? "
+              "name a port: SPECTROBOT_TEENSY_PORTS=/dev/ttyACM0)",
+    "opendaq": "discovery found no openDAQ device (same network? mDNS allowed? name one: "
+               "SPECTROBOT_OPENDAQ_CONNECTIONS=daq.nd://HOST)",
+}
 
 
 def is_simulator(entry: dict[str, Any]) -> bool:
@@ -70,7 +81,7 @@ def discover(kinds: list[str]) -> tuple[list[dict[str, Any]], dict[str, str]]:
             found.append({**entry, "simulator": is_simulator(entry), "snippet": cameras_snippet(entry["config"])})
         simulators = sum(is_simulator(e) for e in entries)
         status[kind] = (f"{len(entries)} found" + (f" ({simulators} simulated)" if simulators else "")
-                        if entries else "nothing found")
+                        if entries else f"nothing found: {NOTHING_FOUND.get(kind, 'no device answered')}")
     found.sort(key=lambda e: e["simulator"])  # stable: real devices first, each type in its order
     return found, status
 

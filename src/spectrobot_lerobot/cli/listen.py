@@ -31,8 +31,9 @@ from scipy import signal
 
 from ..checks import number_problem
 from ..config import SpectrobotCameraConfig
+from ..errors import DeviceNotConnectedError
 from ..sources.base import Source, Subscription, acquire_source, check_rate, contiguous_runs, release_source
-from ..sources.soundcard import portaudio, resolve_device, stream_closed, stream_opened
+from ..sources.soundcard import portaudio, resolve_device, stream_closed, stream_opened, supported_rates
 from .common import parse_config, run_tool
 
 PROG = "spectrobot-listen"
@@ -40,6 +41,7 @@ log = logging.getLogger(__name__)
 
 MAX_GAIN_DB = 80.0
 MAX_DIVIDE = 16
+OUTPUT_RETRY_S = 1.0  # a lost output (headphones unplugged) is tried again this often
 MAX_FILL_S = 1.0  # a longer gap restarts the filters instead of playing that much silence
 BANDPASS_ORDER = 4  # per edge (Butterworth): 24 dB/octave
 ANTIALIAS_ORDER = 8  # elliptic, 0.1 dB ripple, STOPBAND_DB down: the decimation's low-pass
@@ -320,6 +322,10 @@ class Sonifier:
 
 
 # ---- playing a live source ------------------------------------------------------------------------------------
+class AudioOutputError(DeviceNotConnectedError):
+    """The audio output refused the stream (its rate or channels) or went away."""
+
+
 class Listener:
     """Subscribes to the camera's shared source connection and plays it to an output device, in a thread."""
 
@@ -333,6 +339,10 @@ class Listener:
         self.restarts = 0  # gaps too long to fill: the filters started afresh
         self.underflows = 0  # writes the output device reported it had run dry before
         self.error: BaseException | None = None
+        self.output_losses = 0  # times the output failed while playing (each tried again until it answered)
+        self._retry_at = 0.0
+        self._sd: Any = None
+        self._device: dict[str, Any] | None = None
         self._source: Source | None = None
         self._sub: Subscription | None = None
         self._stream: Any = None
@@ -355,12 +365,10 @@ class Listener:
             try:
                 check_rate(sub, self.camera.sample_rate, str(self))
                 device = resolve_device(sd, self.cfg.output, kind="output")
-                stream = sd.OutputStream(device=device["index"], samplerate=self.cfg.output_rate,
-                                         channels=self.cfg.output_channels, dtype="float32",
-                                         latency=self.cfg.latency_s)
+                stream = self._open(sd, device)
                 stream_opened()
                 stream_ok = True
-                stream.start()
+                self._start(sd, stream, device)
             except BaseException:
                 source.unsubscribe(sub)
                 raise
@@ -370,10 +378,33 @@ class Listener:
                 stream_closed()
             release_source(source)
             raise
-        self._source, self._sub, self._stream = source, sub, stream
+        self._source, self._sub, self._stream, self._sd, self._device = source, sub, stream, sd, device
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="spectrobot-listen", daemon=True)
         self._thread.start()
+
+    def _open(self, sd: Any, device: dict[str, Any]) -> Any:
+        try:
+            return sd.OutputStream(device=device["index"], samplerate=self.cfg.output_rate,
+                                   channels=self.cfg.output_channels, dtype="float32", latency=self.cfg.latency_s)
+        except sd.PortAudioError as exc:
+            raise self._refused(sd, device, exc) from None
+
+    def _start(self, sd: Any, stream: Any, device: dict[str, Any]) -> None:
+        try:
+            stream.start()
+        except sd.PortAudioError as exc:
+            raise self._refused(sd, device, exc) from None
+
+    def _refused(self, sd: Any, device: dict[str, Any], exc: BaseException) -> AudioOutputError:
+        try:
+            rates = supported_rates(sd, device["index"], self.cfg.output_channels, kind="output")
+        except Exception:  # the device is gone altogether
+            rates = []
+        accepts = f"it accepts {', '.join(map(str, rates))} S/s" if rates else "it accepts none of the standard rates"
+        return AudioOutputError(f"output={self.cfg.output!r} ({device['name']!r}) refuses output_rate="
+                                f"{self.cfg.output_rate:g} with output_channels={self.cfg.output_channels} "
+                                f"({' '.join(str(exc).split())}); {accepts} (or it was unplugged)")
 
     def stop(self) -> None:
         self._stop.set()
@@ -408,16 +439,62 @@ class Listener:
 
     def _run(self) -> None:
         assert self._sub is not None and self._stream is not None
-        silence = np.zeros((int(self.cfg.latency_s * self.cfg.output_rate), self.cfg.output_channels), np.float32)
-        self._stream.write(silence)  # a full buffer before the first block: jitter does not run it dry
         try:
+            try:
+                self._prime()
+            except self._sd.PortAudioError as exc:
+                self._lost_output(exc)
             while not self._stop.is_set():
                 blocks = self._sub.read(timeout=0.1)
-                for first, _, data in contiguous_runs([(b.first_index, None, b.data) for b in blocks]):
-                    self._play(self._fill(first) + [data])
-        except Exception as exc:  # the source's fault (unplugged) or the output's: reported by wait()/main
+                if self._stream is None and not self._reopen():
+                    continue  # the output is gone: the source is still read (its queue stays short)
+                try:
+                    for first, _, data in contiguous_runs([(b.first_index, None, b.data) for b in blocks]):
+                        self._play(self._fill(first) + [data])
+                except self._sd.PortAudioError as exc:  # headphones unplugged: tried again, said once
+                    self._lost_output(exc)
+        except Exception as exc:  # the source's fault (unplugged): reported by wait()/main
             self.error = exc
             log.warning("%s: %s", self, exc)
+
+    def _prime(self) -> None:
+        """A full buffer of silence before the first block: jitter does not run the output dry."""
+        silence = np.zeros((int(self.cfg.latency_s * self.cfg.output_rate), self.cfg.output_channels), np.float32)
+        self._stream.write(silence)
+
+    def _lost_output(self, exc: BaseException) -> None:
+        self.output_losses += 1
+        log.warning("%s: the audio output failed (%s); playing stops until it answers again (tried every %g s)",
+                    self, " ".join(str(exc).split()), OUTPUT_RETRY_S)
+        stream, self._stream = self._stream, None
+        try:
+            stream.close(ignore_errors=True)
+        finally:
+            stream_closed()
+        self._retry_at = time.monotonic() + OUTPUT_RETRY_S
+
+    def _reopen(self) -> bool:
+        if time.monotonic() < self._retry_at:
+            return False
+        self._retry_at = time.monotonic() + OUTPUT_RETRY_S
+        try:
+            stream = self._open(self._sd, resolve_device(self._sd, self.cfg.output, kind="output"))
+        except Exception:
+            return False
+        stream_opened()
+        try:
+            stream.start()
+            self._stream = stream
+            self._prime()
+        except Exception:
+            self._stream = None
+            stream.close(ignore_errors=True)
+            stream_closed()
+            return False
+        self._next = None
+        self.sonifier.reset()
+        log.warning("%s: the audio output answers again; playing", self)
+        return True
 
     def _fill(self, first: int) -> list[np.ndarray]:
         """Silence for the samples lost before `first`, or a restart of the filters if the gap is long."""
@@ -462,7 +539,8 @@ def main(argv: list[str] | None = None) -> None:
             print(f"{PROG}: played {stats['played_s']:.1f} s; {stats['filled_samples']} lost samples played as "
                   f"silence, {stats['underflows']} output underflows, {stats['clipped']} clipped samples"
                   + (" (lower gain_db)" if stats["clipped"] else "")
-                  + (f"; {stats['nonfinite']} NaN/inf samples played as silence" if stats["nonfinite"] else ""))
+                  + (f"; {stats['nonfinite']} NaN/inf samples played as silence" if stats["nonfinite"] else "")
+                  + (f"; the output failed {listener.output_losses} time(s)" if listener.output_losses else ""))
         if listener.error is not None:
             raise listener.error
         return 0

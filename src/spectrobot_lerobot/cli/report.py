@@ -2,17 +2,22 @@
 
 Input: `spectrobot_episodes.jsonl` label files (see `spectrobot_lerobot.episodes`), given directly or as
 folders holding them (a `lerobot-eval --output_dir`, a rollout dataset root). Episodes are grouped by their
-`condition` (default: the label file's folder name). Success rates count every episode, grasp failures
-(`chosen: null`) as failures; confusion matrices count delivered episodes only. Where an `eval_info.json`
-sits next to a label file, its success count is cross-checked against the labels.
+`condition` (default: the label file's folder name). Success rates count every episode; one that never
+reached a bin (`chosen: null`) is a failure, counted apart as "not delivered" when the box was lifted
+and as a grasp failure when it never left the table. Confusion matrices count delivered episodes only.
+Where labels give the held box's peak acceleration (`peak_g`), the share of episodes shaken to >= 1.5 g
+is reported too (whether the policy shook the box at all). Where an `eval_info.json` sits next to a label
+file, its success count is cross-checked against the labels.
+
+    spectrobot-report --paths="[outputs/eval]" --out=outputs/report
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 from collections import Counter
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,11 +26,12 @@ from scipy.stats import binomtest
 
 from ..episodes import CONTENT_CLASSES, EpisodeLabel, find_episode_files, read_episodes
 from . import figures
-from .common import CliError, run_tool
+from .common import CliError, parse_config, run_tool
 
 PROG = "spectrobot-report"
 EVAL_INFO = "eval_info.json"
 CHANCE = 1.0 / len(CONTENT_CLASSES)
+SHAKEN_G = 1.5  # a box shaken at least this hard (peak vertical acceleration, g) rattled its contents
 
 
 # ---- numbers -----------------------------------------------------------------------------------
@@ -43,6 +49,15 @@ def _rate(successes: int, n: int, confidence: float) -> dict[str, Any]:
             "ci_low": ci[0] if ci else None, "ci_high": ci[1] if ci else None}
 
 
+def _fates(eps: list[EpisodeLabel]) -> dict[str, Any]:
+    """How the undelivered episodes ended, and how many were shaken (None where labels do not say)."""
+    measured = [e for e in eps if e.peak_g is not None]
+    return {"not_delivered": sum(e.fate == "not delivered" for e in eps),
+            "grasp_failures": sum(e.fate == "grasp failure" for e in eps),
+            "shaken": sum(e.peak_g >= SHAKEN_G for e in measured) if measured else None,  # type: ignore[operator]
+            "shaken_of": len(measured) if measured else None}
+
+
 def summarise(labels: list[EpisodeLabel], confidence: float = 0.95) -> list[dict[str, Any]]:
     """One summary per condition, in the order conditions first appear."""
     groups: dict[str, list[EpisodeLabel]] = {}
@@ -57,12 +72,11 @@ def summarise(labels: list[EpisodeLabel], confidence: float = 0.95) -> list[dict
         per_class = {}
         for c in CONTENT_CLASSES:
             mine = [e for e in eps if e.true == c]
-            per_class[c] = {**_rate(sum(e.success for e in mine), len(mine), confidence),
-                            "grasp_failures": sum(not e.delivered for e in mine)}
+            per_class[c] = {**_rate(sum(e.success for e in mine), len(mine), confidence), **_fates(mine)}
         out.append({
             "condition": condition,
             **_rate(sum(e.success for e in eps), len(eps), confidence),
-            "grasp_failures": sum(not e.delivered for e in eps),
+            **_fates(eps),
             "delivered": sum(e.delivered for e in eps),
             "per_class": per_class,
             "confusion": {"rows": "true content", "columns": "chosen bin", "classes": list(CONTENT_CLASSES),
@@ -158,19 +172,26 @@ def _pct(x: float | None) -> str:
     return "    -  " if x is None else f"{100 * x:5.1f} %"
 
 
+def _shaken(c: dict[str, Any]) -> str:
+    return "-" if c["shaken_of"] is None else f"{c['shaken']}/{c['shaken_of']}"
+
+
 def format_report(report: dict[str, Any]) -> str:
     level = round(100 * report["confidence"])
     width = max(17, *(len(c["condition"]) for c in report["conditions"]))
-    lines = [f"{'condition':<{width}}  episodes  successes     rate   {level} % Wilson CI        grasp failures"]
+    lines = [f"{'condition':<{width}}  episodes  successes     rate   {level} % Wilson CI      not delivered"
+             f"  grasp failures  shaken >= {SHAKEN_G:g} g"]
     for c in report["conditions"]:
         lines.append(f"{c['condition']:<{width}}  {c['episodes']:8d}  {c['successes']:9d}  {_pct(c['success_rate'])}"
-                     f"  [{_pct(c['ci_low'])}, {_pct(c['ci_high'])}]  {c['grasp_failures']:14d}")
+                     f"  [{_pct(c['ci_low'])}, {_pct(c['ci_high'])}]  {c['not_delivered']:13d}"
+                     f"  {c['grasp_failures']:14d}  {_shaken(c):>14}")
     for c in report["conditions"]:
-        lines += ["", f"{c['condition']}: success per box content (grasp failures count as failures)"]
+        lines += ["", f"{c['condition']}: success per box content (undelivered boxes count as failures)"]
         for k in CONTENT_CLASSES:
             p = c["per_class"][k]
             lines.append(f"  {NAMES[k]:<{width}}  {p['successes']:3d}/{p['episodes']:<3d} {_pct(p['success_rate'])}  "
-                         f"[{_pct(p['ci_low'])}, {_pct(p['ci_high'])}]  grasp failures {p['grasp_failures']}")
+                         f"[{_pct(p['ci_low'])}, {_pct(p['ci_high'])}]  not delivered {p['not_delivered']}, "
+                         f"grasp failures {p['grasp_failures']}")
         lines += [f"{c['condition']}: confusion over {c['delivered']} delivered episodes "
                   "(rows: true content, columns: chosen bin)",
                   " " * 19 + "".join(f"{NAMES[k]:>19}" for k in CONTENT_CLASSES)]
@@ -182,7 +203,7 @@ def format_report(report: dict[str, Any]) -> str:
 
 # ---- the figure ----------------------------------------------------------------------------------
 def draw_report(report: dict[str, Any], path: Path) -> list[dict[str, Any]]:
-    """Write the figure: success rates per condition (all episodes, grasp failures as failures) with Wilson
+    """Write the figure: success rates per condition (all episodes, undelivered ones as failures) with Wilson
     whiskers and the chance line, per-class rates, and one confusion matrix per condition (delivered
     episodes). Returns the bars drawn (condition, rate, interval) for checks."""
     conds = report["conditions"]
@@ -216,7 +237,7 @@ def draw_report(report: dict[str, Any], path: Path) -> list[dict[str, Any]]:
     ax.set_yticks(np.linspace(0, 1, 6))
     ax.yaxis.set_major_formatter(figures.FuncFormatter(lambda v, _: f"{100 * v:.0f} %"))
     ax.set_ylabel("success rate")
-    ax.set_title(f"Success rate, {level} % Wilson intervals; grasp failures count as failures", fontsize=9)
+    ax.set_title(f"Success rate, {level} % Wilson intervals; undelivered boxes count as failures", fontsize=9)
     ax.legend(fontsize=7, ncol=3, loc="upper center")
     for i, c in enumerate(conds):
         m = fig.add_subplot(grid[1 + i // cols, i % cols])
@@ -238,25 +259,42 @@ def draw_report(report: dict[str, Any], path: Path) -> list[dict[str, Any]]:
 
 
 # ---- the tool --------------------------------------------------------------------------------------
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog=PROG, description="Success rates with Wilson score intervals and confusion matrices from "
-        "spectrobot_episodes.jsonl files (or folders holding them: lerobot-eval output dirs, rollout datasets).")
-    parser.add_argument("paths", nargs="+", metavar="PATH", help="label files or folders searched recursively")
-    parser.add_argument("--out", default=".", metavar="DIR", help="where report.json and report.png go "
-                        "(default: the current folder)")
-    parser.add_argument("--confidence", type=float, default=0.95, help="interval confidence level (default 0.95)")
-    return parser
+@dataclass
+class ReportConfig:
+    """Success rates with Wilson score intervals and confusion matrices from spectrobot_episodes.jsonl files."""
+
+    # label files, or folders searched recursively (lerobot-eval output dirs, rollout datasets), e.g. "[a, b]"
+    paths: list[str] = field(default_factory=list)
+    out: Path = Path(".")  # where report.json and report.png go
+    confidence: float = 0.95  # the intervals' confidence level, in (0, 1)
+
+
+def legacy_argv(argv: list[str]) -> list[str]:
+    """The old argparse form `PATH... [--out DIR] [--confidence X]` (shipped scripts before 0.2) as
+    draccus arguments; the `--field=value` form passes through unchanged."""
+    paths, kept, i = [], [], 0
+    while i < len(argv):
+        arg = argv[i]
+        if arg in ("--out", "--confidence") and i + 1 < len(argv):
+            kept.append(f"{arg}={argv[i + 1]}")
+            i += 2
+            continue
+        (kept if arg.startswith("-") else paths).append(arg)
+        i += 1
+    return kept + ([f"--paths=[{', '.join(paths)}]"] if paths else [])
 
 
 def main(argv: list[str] | None = None) -> None:
-    args = build_parser().parse_args(argv)
+    import sys
 
     def body() -> int:
-        if not 0 < args.confidence < 1:
-            raise CliError(f"--confidence {args.confidence!r} is invalid: it must be between 0 and 1")
+        args = parse_config(ReportConfig, legacy_argv(list(sys.argv[1:] if argv is None else argv)))
+        if not args.paths:
+            raise CliError("paths is required: --paths=\"[DIR, ...]\" (label files or folders holding them)")
+        if isinstance(args.confidence, bool) or not 0 < args.confidence < 1:
+            raise CliError(f"confidence={args.confidence!r} is invalid: it must be between 0 and 1")
         try:
-            report = build_report(args.paths, args.confidence)
+            report = build_report([str(p) for p in args.paths], args.confidence)
         except (FileNotFoundError, ValueError) as exc:
             raise CliError(str(exc)) from None
         out = Path(args.out)

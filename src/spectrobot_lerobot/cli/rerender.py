@@ -4,9 +4,12 @@ from the raw sidecar the camera kept (`raw_dir`) while `lerobot-record` (or `ler
 The camera cannot see LeRobot's episodes, so the tool finds which delivered frame became which dataset
 frame, and verifies it: the frames re-rendered with the recording's own settings must reproduce the
 dataset's tactile frames (exactly, or within the video codec's error: `tolerance`), episode by episode; an
-episode that does not is refused, by name. Then every frame is rendered with the new settings at exactly
-the newest sample its original showed, and a new dataset is written, identical in everything but the
-tactile video (states, actions, tasks, timestamps, the other cameras' frames), losslessly by default.
+episode that does not, or that fits more than one place (featureless or periodic frames), is refused, by
+name. The samples the new frames reach beyond what the recorded frames showed are verified by the
+chunks' checksums; the sidecar is streamed chunk by chunk, so memory does not grow with its length.
+Then every frame is rendered with the new settings at exactly the newest sample its original showed, and
+a new dataset is written, identical in everything but the tactile video (states, actions, tasks,
+timestamps, the other cameras' frames), losslessly by default.
 
     spectrobot-rerender --dataset.root=data/shake_sort --raw_dir=data/shake_sort_raw \\
         --camera='{n_fft: 64}' --out_root=data/shake_sort_nfft64
@@ -14,9 +17,11 @@ tactile video (states, actions, tasks, timestamps, the other cameras' frames), l
 
 from __future__ import annotations
 
+import hashlib
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,9 +31,10 @@ import numpy as np
 from tqdm import tqdm
 
 from ..config import SpectrobotCameraConfig, camera_config
+from ..dsp.decimate import lowpass
 from ..episodes import EPISODES_FILENAME
 from ..replay import Delivery, SessionRenderer, deliveries
-from ..sidecar import read_sessions
+from ..sidecar import RawSession, read_sessions
 from .common import CliError, check_video_frames, parse_config, run_tool
 from .sim_dataset import VideoConfig
 
@@ -87,50 +93,189 @@ def _lossless(info: dict) -> bool:
     return video.get("video.crf") == 0 and video.get("video.pix_fmt") in ("yuvj444p", "yuvj420p", "gbrp")
 
 
+REFINE_MAX = 32  # an episode with more placements than this after the thumbnails is refused as ambiguous
+BLOCK = 16  # pixels per side of the thumbnails that bound a frame's mean error from below
+
+
+def thumbnail(image: np.ndarray) -> np.ndarray:
+    """Block sums of `image` over its number of values: sum(|thumb(a) - thumb(b)|) is a lower bound of the mean
+    grey error between a and b (over a block, the mean of |a - b| is at least |the difference of the
+    means|), so a placement the thumbnails rule out, the full comparison rules out too."""
+    h, w = image.shape[:2]
+    rows, cols = np.arange(0, h, BLOCK), np.arange(0, w, BLOCK)
+    sums = np.add.reduceat(np.add.reduceat(image.astype(np.float64), rows, axis=0), cols, axis=1)
+    return (sums / image.size).ravel()  # over every value, planes included, as the mean error counts them
+
+
+def digest(image: np.ndarray) -> bytes:
+    return hashlib.blake2b(np.ascontiguousarray(image).tobytes(), digest_size=16).digest()
+
+
 @dataclass
 class Match:
     start: int  # index into the deliveries of the episode's first frame
-    error: float  # mean grey error of the episode's worst frame against its re-render
-    max_error: int
+    error: float = 0.0  # mean grey error of the episode's worst frame against its re-render
+    max_error: int = 0
+
+
+def frame_span(config: SpectrobotCameraConfig) -> int:
+    """Source samples one frame uses, up to its newest (the decimation filter's reach included)."""
+    d = config.decimate
+    return config.spectrogram_settings().history * d + (len(lowpass(d)) + d - 2 if d > 1 else 0)
 
 
 class Aligner:
-    """Finds, for each dataset episode in order, the run of consecutive deliveries that made it."""
+    """Places each dataset episode on the run of consecutive deliveries that made it, and proves it.
 
-    def __init__(self, sessions: list, original: SpectrobotCameraConfig, tolerance: float) -> None:
+    Every delivery is rendered once with the recording's settings (each session streamed forward, chunk by
+    chunk) and kept as a digest and, when lossy, a thumbnail. An episode's candidates are the runs whose
+    frames match its frames (digests when lossless, else the thumbnails' lower bound within `tolerance`).
+    Episodes are in delivery order and do not overlap: a candidate that leaves no room for the others is
+    dropped, and an episode left with more than one placement (a featureless or periodic tactile signal) is
+    refused, naming it, unless that order pins it. The placement is then verified frame by frame on the full
+    images while writing (`verify`)."""
+
+    def __init__(self, sessions: list[RawSession], original: SpectrobotCameraConfig, tolerance: float,
+                 progress: bool = False) -> None:
         self.deliveries = deliveries(sessions)
-        self.renderers = {k: SessionRenderer(s, original) for k, s in enumerate(sessions)}
+        self.sessions = sessions
+        self.original = original
         self.tolerance = tolerance
-        self.position = 0
+        self._session = np.array([d.session for d in self.deliveries], dtype=np.int64)
+        renderers = {k: SessionRenderer(s, original, cache=1) for k, s in enumerate(sessions)}
+        ids: dict[bytes, int] = {}
+        codes, thumbs = [], []
+        for d in tqdm(self.deliveries, desc="rendering the recorded frames", unit="frame", file=sys.stderr,
+                      disable=None if progress else True):
+            image = renderers[d.session].image(d.newest)
+            codes.append(ids.setdefault(digest(image), len(ids)))
+            if tolerance > 0:
+                thumbs.append(thumbnail(image))
+        self._ids = ids
+        self._codes = np.array(codes, dtype=np.int64)
+        self._thumbs = np.array(thumbs) if thumbs else None
 
-    def render(self, d: Delivery) -> np.ndarray:
-        return self.renderers[d.session].image(d.newest)
-
-    def _errors(self, d: Delivery, frame: np.ndarray) -> tuple[float, int]:
-        diff = np.abs(self.render(d).astype(np.int16) - frame.astype(np.int16))
-        return float(diff.mean()), int(diff.max())
+    def candidates(self, frames: list[np.ndarray]) -> np.ndarray:
+        """First deliveries of every run of len(frames) consecutive deliveries of one session that matches."""
+        n, total = len(frames), len(self.deliveries)
+        starts = np.arange(max(0, total - n + 1))
+        if not n or not len(starts):
+            return starts[:0]
+        starts = starts[self._session[starts] == self._session[starts + n - 1]]  # sessions are contiguous
+        for k, frame in enumerate(frames):
+            if not len(starts):
+                break
+            if self.tolerance == 0:
+                starts = starts[self._codes[starts + k] == self._ids.get(digest(frame), -1)]
+            else:
+                assert self._thumbs is not None
+                bound = np.abs(self._thumbs[starts + k] - thumbnail(frame)).sum(axis=1)
+                starts = starts[bound <= self.tolerance + 1e-9]
+        return starts
 
     def match(self, episode: int, frames: list[np.ndarray]) -> Match:
-        n = len(frames)
-        for start in range(self.position, len(self.deliveries) - n + 1):
-            run = self.deliveries[start:start + n]
-            if len({d.session for d in run}) != 1:
+        """One episode placed on its own (no other episode to pin it): refused unless unique."""
+        candidates = self.refine([self.candidates(frames)], [len(frames)], lambda e, k: frames[k])
+        return Match(self.place(candidates, [len(frames)], first=episode)[0])
+
+    def feasible(self, candidates: list[np.ndarray], lengths: list[int], first: int = 0) -> list[np.ndarray]:
+        """Each episode's candidates that leave room for the others in order (episodes numbered from
+        `first`); refused, naming the episode, where one has none."""
+        for e, c in enumerate(candidates):
+            if not len(c):
+                raise CliError(f"episode {first + e}: its {lengths[e]} tactile frames are not reproduced by the "
+                               f"raw sidecar (tolerance {self.tolerance:g} grey levels); the sidecar is not this "
+                               "recording's, or the camera settings in its meta.json differ from the recording's")
+        earliest_end, end = [], 0  # the earliest placement of episodes 0..e, greedy, and where it ends
+        for e, c in enumerate(candidates):
+            after = c[c >= end]
+            if not len(after):
+                raise CliError(f"episode {first + e}: no run of deliveries matches it after the episodes before "
+                               "it: the dataset's episodes are not in the sidecar's order")
+            end = int(after[0]) + lengths[e]
+            earliest_end.append(end)
+        latest_start, start = [0] * len(candidates), len(self.deliveries)
+        for e in range(len(candidates) - 1, -1, -1):
+            c = candidates[e]
+            fits = c[c + lengths[e] <= start]
+            if not len(fits):
+                raise CliError(f"episode {first + e}: no run of deliveries matches it before the episodes after "
+                               "it: the dataset's episodes are not in the sidecar's order")
+            start = latest_start[e] = int(fits[-1])
+        out = []
+        for e, c in enumerate(candidates):
+            low = earliest_end[e - 1] if e else 0
+            high = latest_start[e + 1] if e + 1 < len(candidates) else len(self.deliveries)
+            out.append(c[(c >= low) & (c + lengths[e] <= high)])
+        return out
+
+    def refine(self, candidates: list[np.ndarray], lengths: list[int],
+               frame: Callable[[int, int], np.ndarray]) -> list[np.ndarray]:
+        """With a tolerance the thumbnails only bound the error from below: where an episode keeps several
+        feasible candidates, each is checked on the full frames (`frame(e, k)`: the dataset's frame k of
+        episode e), rendering the deliveries they span once, in order."""
+        if self.tolerance == 0:
+            return candidates
+        feasible = self.feasible(candidates, lengths)
+        out = list(candidates)
+        for e, c in enumerate(feasible):
+            if not 2 <= len(c) <= REFINE_MAX:  # more is featureless: refused as ambiguous without the cost
                 continue
-            if self._errors(run[0], frames[0])[0] > self.tolerance:
-                continue
-            worst, worst_max, ok = 0.0, 0, True
-            for d, frame in zip(run, frames, strict=True):
-                err, err_max = self._errors(d, frame)
-                if err > self.tolerance:
-                    ok = False
-                    break
-                worst, worst_max = max(worst, err), max(worst_max, err_max)
-            if ok:
-                self.position = start + n
-                return Match(start, worst, worst_max)
-        raise CliError(f"episode {episode}: its {n} tactile frames are not reproduced by the raw sidecar (from "
-                       f"delivery {self.position} on, tolerance {self.tolerance:g} grey levels); the sidecar is "
-                       "not this recording's, or the camera settings in its meta.json differ from the recording's")
+            frames = [frame(e, k) for k in range(lengths[e])]
+            wanted = sorted({int(s) + k for s in c for k in range(lengths[e])})
+            renderers: dict[int, SessionRenderer] = {}
+            images = {}
+            for i in wanted:
+                d = self.deliveries[i]
+                renderer = renderers.setdefault(d.session, SessionRenderer(self.sessions[d.session], self.original,
+                                                                           cache=1))
+                images[i] = renderer.image(d.newest)
+            keep = []
+            for start in c:
+                errors = (np.abs(images[int(start) + k].astype(np.int16) - frames[k].astype(np.int16)).mean()
+                          for k in range(lengths[e]))
+                if all(err <= self.tolerance for err in errors):
+                    keep.append(int(start))
+            out[e] = np.array(keep, dtype=np.int64)
+        return out
+
+    def place(self, candidates: list[np.ndarray], lengths: list[int], first: int = 0) -> list[int]:
+        """The one first delivery of each episode (numbered from `first`), given each one's candidates;
+        refused, naming the episode, where none or several remain."""
+        placed = []
+        for e, feasible in enumerate(self.feasible(candidates, lengths, first)):
+            if len(feasible) != 1:
+                shown = ", ".join(map(str, feasible[:5])) + (", ..." if len(feasible) > 5 else "")
+                raise CliError(
+                    f"episode {first + e}: its {lengths[e]} tactile frames match {len(feasible)} placements in "
+                    f"the raw sidecar (first deliveries {shown}) and the episode order pins none: the recorded "
+                    "tactile frames are featureless or periodic (e.g. all black, from a dB window beside the "
+                    "signal), so which samples made them cannot be proven; nothing written")
+            placed.append(int(feasible[0]))
+        return placed
+
+    def verify(self, episode: int, frame: np.ndarray, image: np.ndarray, match: Match) -> None:
+        """The dataset's frame against the recording settings' render at its placement (full images)."""
+        diff = np.abs(image.astype(np.int16) - frame.astype(np.int16))
+        err = float(diff.mean())
+        if err > self.tolerance:
+            raise CliError(f"episode {episode}: a frame is off by a mean {err:.3f} grey levels (tolerance "
+                           f"{self.tolerance:g}) from its re-render placed at delivery {match.start}; the sidecar "
+                           "is not this recording's, or the settings in its meta.json differ from the recording's")
+        match.error, match.max_error = max(match.error, err), max(match.max_error, int(diff.max()))
+
+    def check_coverage(self, episode: int, first: Delivery, target: SpectrobotCameraConfig) -> None:
+        """Samples the new frames use that no recorded frame showed are verified by their chunks' checksums
+        as they are read; a sidecar without checksums (format /1) may not reach back further than the
+        recorded frames did."""
+        if self.sessions[first.session].meta.get("format") != "spectrobot-raw/1":
+            return
+        extra = frame_span(target) - frame_span(self.original)
+        if extra > 0:
+            raise CliError(f"episode {episode}: the new settings use {extra} samples per channel before the "
+                           "recorded frames' first, which no recorded frame verifies, and this sidecar (format "
+                           "spectrobot-raw/1) has no chunk checksums: keep n_fft x width x decimate within the "
+                           "recording's")
 
 
 def rerender(cfg: RerenderConfig) -> dict[str, Any]:
@@ -146,12 +291,25 @@ def rerender(cfg: RerenderConfig) -> dict[str, Any]:
         target = new_camera(original, cfg.camera)
     except ValueError as exc:
         raise CliError(str(exc)) from None
-    src = LeRobotDataset(cfg.dataset.repo_id, root=cfg.dataset.root)
+    try:
+        src = LeRobotDataset(cfg.dataset.repo_id, root=cfg.dataset.root)
+    except Exception as exc:
+        raise CliError(f"dataset.root={str(cfg.dataset.root)!r} is no readable LeRobot dataset: "
+                       f"{' '.join(str(exc).split()) or type(exc).__name__}") from None
     if cfg.feature not in src.meta.features:
         raise CliError(f"feature={cfg.feature!r} is not in {cfg.dataset.root}; its images: {src.meta.camera_keys}")
     tolerance = cfg.tolerance if cfg.tolerance is not None else (0.0 if _lossless(src.meta.features[cfg.feature])
                                                                  else 3.0)
-    aligner = Aligner(sessions, original, tolerance)
+    starts, ends = src.meta.episodes["dataset_from_index"], src.meta.episodes["dataset_to_index"]
+    spans = [range(int(starts[e]), int(ends[e])) for e in range(src.meta.total_episodes)]
+    t0 = time.perf_counter()
+    aligner = Aligner(sessions, original, tolerance, cfg.progress)
+    candidates = [aligner.candidates([_decoded(src[i], cfg.feature) for i in span]) for span in spans]
+    lengths = [len(span) for span in spans]
+    candidates = aligner.refine(candidates, lengths, lambda e, k: _decoded(src[spans[e][k]], cfg.feature))
+    placed = aligner.place(candidates, lengths)
+    for e, start in enumerate(placed):
+        aligner.check_coverage(e, aligner.deliveries[start], target)
     features = {k: dict(v) for k, v in src.meta.features.items() if k not in
                 ("timestamp", "frame_index", "episode_index", "index", "task_index")}
     features[cfg.feature] = {**features[cfg.feature], "shape": [target.height, target.width, 3], "info": None}
@@ -164,23 +322,24 @@ def rerender(cfg: RerenderConfig) -> dict[str, Any]:
                                 root=cfg.out_root, robot_type=src.meta.robot_type, use_videos=True,
                                 rgb_encoder=encoder, streaming_encoding=True,
                                 encoder_queue_maxsize=0)  # unbounded: LeRobot drops frames when full
-    new_renderers = {k: SessionRenderer(s, target) for k, s in enumerate(sessions)}
-    starts, ends = src.meta.episodes["dataset_from_index"], src.meta.episodes["dataset_to_index"]
+    # episodes are in delivery order, so both renderers stream each session forward once
+    old = {k: SessionRenderer(s, original, cache=1) for k, s in enumerate(sessions)}
+    new = {k: SessionRenderer(s, target, cache=1) for k, s in enumerate(sessions)}
     report = []
-    t0 = time.perf_counter()
     try:
-        for e in tqdm(range(src.meta.total_episodes), desc=PROG, unit="episode", file=sys.stderr,
+        for e in tqdm(range(len(spans)), desc=PROG, unit="episode", file=sys.stderr,
                       disable=None if cfg.progress else True):
-            items = [src[i] for i in range(int(starts[e]), int(ends[e]))]
-            match = aligner.match(e, [_decoded(item, cfg.feature) for item in items])
-            for k, item in enumerate(items):
+            match = Match(placed[e])
+            for k, i in enumerate(spans[e]):  # one dataset item at a time, not an episode's
+                item = src[i]
                 d = aligner.deliveries[match.start + k]
+                aligner.verify(e, _decoded(item, cfg.feature), old[d.session].image(d.newest), match)
                 frame = {name: _value(item[name], src.meta.features[name]) for name in features}
-                frame[cfg.feature] = new_renderers[d.session].image(d.newest)
+                frame[cfg.feature] = new[d.session].image(d.newest)
                 frame["task"] = item["task"]
                 out.add_frame(frame)
             out.save_episode()
-            report.append({"episode": e, "frames": len(items), "first_delivery": match.start,
+            report.append({"episode": e, "frames": len(spans[e]), "first_delivery": match.start,
                            "mean_error": match.error, "max_error": match.max_error})
     except BaseException:
         out.finalize()

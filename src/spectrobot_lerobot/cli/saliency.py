@@ -86,9 +86,11 @@ class SaliencyConfig:
             problems.append("dataset.root is required: --dataset.root=DIR")
         if self.out is None:
             problems.append("out is required: --out=DIR")
-        if self.episodes is not None and any(isinstance(e, bool) or not isinstance(e, int) or e < 0
-                                             for e in self.episodes):
-            problems.append(f"episodes={self.episodes!r} is invalid: give episode numbers >= 0, e.g. [0,1,2]")
+        if self.episodes is not None and (not isinstance(self.episodes, list) or not self.episodes or any(
+                isinstance(e, bool) or not isinstance(e, int) or e < 0 for e in self.episodes)
+                or len(set(self.episodes)) != len(self.episodes)):
+            problems.append(f"episodes={self.episodes!r} is invalid: give one or more different episode numbers "
+                            ">= 0, e.g. [0,1,2], or leave it out for all")
         if problems:
             raise ValueError("; ".join(problems))
         self.camera_config()
@@ -103,6 +105,9 @@ def episode_labels(cfg: SaliencyConfig, episodes: list[int]) -> tuple[dict[int, 
     path = cfg.labels or cfg.dataset.root / EPISODES_FILENAME
     try:
         labels = read_episodes([path])
+    except UnicodeDecodeError as exc:  # read_episodes' message would not name the file
+        raise CliError(f"labels {path}: not UTF-8 text ({exc.reason} at byte {exc.start}); the episode labels are "
+                       "a UTF-8 JSON-lines file (--labels=FILE)") from None
     except (FileNotFoundError, ValueError) as exc:
         raise CliError(f"labels: {exc} (the episode labels give each episode's class and success; "
                        "--labels=FILE)") from None
@@ -117,6 +122,29 @@ def episode_labels(cfg: SaliencyConfig, episodes: list[int]) -> tuple[dict[int, 
     return by_episode, Path(path)
 
 
+def draccus_errors() -> type[BaseException]:
+    import draccus
+
+    return draccus.utils.ParsingError
+
+
+def check_policy_folder(path: Path) -> None:
+    """A trained policy's folder: a config.json that is a JSON object with a policy type, and the trained
+    weights (without them LeRobot would build a fresh policy, downloading its backbone's weights)."""
+    if not (path / "config.json").is_file():
+        raise CliError(f"policy.path={str(path)!r} is not a pretrained_model folder (no config.json)")
+    try:
+        config = json.loads((path / "config.json").read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CliError(f"policy.path={str(path)!r}: config.json is not JSON ({exc})") from None
+    if not isinstance(config, dict) or not isinstance(config.get("type"), str):
+        raise CliError(f"policy.path={str(path)!r}: config.json names no policy type (a LeRobot policy config "
+                       "has \"type\": \"act\", ...)")
+    if not (path / "model.safetensors").is_file():
+        raise CliError(f"policy.path={str(path)!r} holds no trained weights (model.safetensors): give a checkpoint's "
+                       "pretrained_model folder, as lerobot-train writes it")
+
+
 def check_inputs(cfg: SaliencyConfig, meta: Any, policy: Any, settings: Any) -> None:
     features = list(policy.config.input_features)
     if cfg.image_key not in policy.config.image_features:
@@ -124,6 +152,17 @@ def check_inputs(cfg: SaliencyConfig, meta: Any, policy: Any, settings: Any) -> 
     missing = [k for k in features if k not in meta.features]
     if missing:
         raise CliError(f"the dataset {cfg.dataset.root} lacks the policy's inputs {missing}")
+    stored_features = json.loads((cfg.policy.path / "config.json").read_text(encoding="utf-8")).get(
+        "input_features") or {}  # as trained: what the policy's config.json says, not the dataset's
+    for key in policy.config.image_features:  # a policy trained on other images would run, and mean nothing
+        trained = tuple((stored_features.get(key) or {}).get("shape") or policy.config.input_features[key].shape)
+        names = meta.features[key].get("names") or []
+        shape = tuple(meta.features[key]["shape"])
+        stored = (shape[2], shape[0], shape[1]) if len(shape) == 3 and names[:1] != ["channels"] else shape
+        if trained != stored:
+            raise CliError(f"the policy was trained on {key} images of {' x '.join(map(str, trained))} "
+                           f"(channels x rows x columns) but the dataset {cfg.dataset.root} holds "
+                           f"{' x '.join(map(str, stored))}: give the dataset it was trained on")
     h, w = meta.features[cfg.image_key]["shape"][:2]
     if (h, w) != (settings.height, settings.width):
         raise CliError(f"the dataset's {cfg.image_key} is {h} rows x {w} columns but --camera gives "
@@ -208,10 +247,13 @@ def run(cfg: SaliencyConfig) -> dict[str, Any]:
     root = cfg.dataset.root
     if not (root / "meta" / "info.json").is_file():
         raise CliError(f"dataset.root={str(root)!r} is not a LeRobot dataset (no meta/info.json)")
-    if not (cfg.policy.path / "config.json").is_file():
-        raise CliError(f"policy.path={str(cfg.policy.path)!r} is not a pretrained_model folder (no config.json)")
+    check_policy_folder(cfg.policy.path)
     probe = LeRobotDataset(cfg.dataset.repo_id, root=root)
-    policy, pre, post = load_policy(cfg.policy.path, probe.meta, cfg.policy.device)
+    try:
+        policy, pre, post = load_policy(cfg.policy.path, probe.meta, cfg.policy.device)
+    except (ValueError, TypeError, KeyError, AttributeError, draccus_errors()) as exc:
+        raise CliError(f"policy.path={str(cfg.policy.path)!r}: LeRobot cannot load this policy: "
+                       f"{' '.join(str(exc).split()) or type(exc).__name__}") from None
     check_inputs(cfg, probe.meta, policy, settings)
     frames = Frames(cfg, policy, probe)
     meta, fps = frames.ds.meta, frames.ds.fps
@@ -294,7 +336,7 @@ def run(cfg: SaliencyConfig) -> dict[str, Any]:
             "time_average": "band occlusions span every column (the image's whole time span); episode profiles "
                             "average the analysed frames; class profiles average the successful episodes' "
                             "profiles (spread: sample standard deviation between episodes)",
-            "noise_floor": analyser.noise_floor},
+            "noise_floor": analyser.noise_floor, "determinism": analyser.determinism},
         "bands": [b.to_json() for b in bands],
         "attention": {"available": attention is not None, "method" if attention is not None else "reason":
                       attention_note, "token_rows": spans, "token_hz": token_hz},

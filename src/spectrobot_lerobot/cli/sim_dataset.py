@@ -57,22 +57,22 @@ class VideoConfig:
 @dataclass
 class SimDatasetConfig:
     root: Path | None = None  # where the dataset is written (must not exist yet)
-    repo_id: str = "local/shake_sort"
+    repo_id: str = "local/shake_sort"  # the dataset's name, as --dataset.repo_id
     episodes: int = 40  # boxes; every four consecutive ones hold the four contents
     first_episode: int = 0  # the env episode number of the first box
     episode_time_s: float = 13.0  # per episode, as --dataset.episode_time_s
-    fps: int = 30
+    fps: int = 30  # frames per second of the dataset and the cameras, as --dataset.fps
     world_seed: int = 0  # --robot.seed of the equivalent lerobot-record (box poses, contents)
     expert_seed: int = 0  # --teleop.seed (the demonstrator's timing and style)
     box_spread: float = 1.0  # --robot.box_spread: 1 boxes anywhere in their area, 0 always at its centre
     camera: dict[str, Any] = field(default_factory=dict)  # tactile camera settings, as in --robot.cameras
-    top_height: int = 96
-    top_width: int = 128
-    task: str = TASK
+    top_height: int = 96  # the rendered top camera's height, pixels (the sim robot's top_height)
+    top_width: int = 128  # its width, pixels
+    task: str = TASK  # the task text stored with every frame, as --dataset.single_task
     labels_path: Path | None = None  # default: <root>/spectrobot_episodes.jsonl
     video: VideoConfig = field(default_factory=VideoConfig)
     jobs: int = 2  # worker processes; each writes a share of the episodes, then they are merged in order
-    progress: bool = True
+    progress: bool = True  # show progress bars
 
     def __post_init__(self) -> None:
         if self.root is None:
@@ -150,7 +150,8 @@ def _write_share(cfg: SimDatasetConfig, root: Path, episodes: range, position: i
                 obs, *_ = env.step(action)
             dataset.save_episode()
             ep = env.episode
-            labels.append({"true": ep.content, "chosen": ep.delivered, "success": ep.success, "steps": steps})
+            labels.append({"true": ep.content, "chosen": ep.delivered, "success": ep.success, "steps": steps,
+                           "lifted": ep.lifted, "peak_g": ep.peak_accel / 9.81})
     finally:
         dataset.finalize()
         env.close()

@@ -34,9 +34,9 @@ class ViewConfig:
     seconds: float | None = None  # how long: window until closed, PNG once the image is full, mp4 one image span
     out: Path | None = None  # write this .png or .mp4 instead of opening a window
     colormap: str = "gray"  # any matplotlib colormap; gray is exactly what the policy gets
-    width_in: float = 7.5  # figure size, inches
-    height_in: float = 4.8
-    dpi: int = 110
+    width_in: float = 7.5  # figure width, inches
+    height_in: float = 4.8  # figure height, inches
+    dpi: int = 110  # pixels per inch of the PNG or mp4, 50..600
     window: bool = True  # open a window when a display exists (false: always write a file)
 
     def __post_init__(self) -> None:

@@ -7,11 +7,11 @@ camera's own `FrameMaker` with the camera settings of `tactile` (the blank ablat
 each box appears the world idles for one image history, as the recording camera's does before connect, so
 the first frame shows a full history as in the dataset.
 
-Episodes are numbered as lerobot-eval numbers them: its reset seeds are `seed, seed + 1, ...` (its
-`--seed`, 1000 by default), so the episode of reset seed s is `s - seed_base` (set `--env.seed_base` to
-the `--seed` you give lerobot-eval; a seed below `seed_base` is itself the episode number). The box's
-content and pose follow from that number. Labels carry the seed too, which `spectrobot-report` matches
-against eval_info.json.
+Episodes are held out by default: the episode of reset seed s is `s - seed_base` (`--env.seed_base`,
+default 0), and lerobot-eval's reset seeds are `seed, seed + 1, ...` (its `--seed`, 1000 by default), so a
+default eval plays episodes 1000, 1001, ..., while `spectrobot-sim-dataset` writes episodes 0.. (keep
+datasets under 1000 episodes, or evaluate with a larger `--seed`). The box's content and pose follow from
+that number. Labels carry the seed too, which `spectrobot-report` matches against eval_info.json.
 
 `handover_s` (off by default) is an ablation that isolates the tactile decision: the expert (the
 demonstrator of `expert_seed`, as in the dataset) drives the arm until `handover_s` before its carry would
@@ -39,8 +39,10 @@ from ..frames import FrameMaker
 from .expert import Plan, expert_action
 from .world import JOINTS, World
 
+G = 9.81  # m/s^2: labels give the box's peak acceleration in g
+
 GYM_ID = "gym_spectrobot_shake_sort/ShakeSort-v0"
-EVAL_SEED = 1000  # lerobot-eval's default --seed: its first episode's reset seed
+EVAL_SEED = 1000  # lerobot-eval's default --seed: its first episode's reset seed, the first held-out episode
 TASK = "Pick up the box, shake it, and put it in the bin for its content"
 
 
@@ -58,7 +60,7 @@ class ShakeSortEnv(gym.Env):
 
     def __init__(self, fps: int = 30, world_seed: int = 0, tactile: dict | None = None, top_height: int = 96,
                  top_width: int = 128, labels_path: str | None = None, episode_length: int | None = None,
-                 render_mode: str = "rgb_array", seed_base: int = EVAL_SEED, box_spread: float = 1.0,
+                 render_mode: str = "rgb_array", seed_base: int = 0, box_spread: float = 1.0,
                  handover_s: float | None = None, expert_seed: int = 0) -> None:
         self.fps = int(fps)
         self.episode_length = episode_length  # TimeLimit truncates; we only need it to log the episode
@@ -140,7 +142,7 @@ class ShakeSortEnv(gym.Env):
         if self.labels_path and not self._logged:
             ep = self.episode
             write_episode(self.labels_path, episode=ep.index, true=ep.content, chosen=ep.delivered, success=ep.success,
-                          seed=self._seed, steps=self._steps)
+                          seed=self._seed, steps=self._steps, lifted=ep.lifted, peak_g=ep.peak_accel / G)
             self._logged = True
 
     def render(self) -> np.ndarray:
@@ -162,7 +164,7 @@ class ShakeSortEnvConfig(EnvConfig):
     fps: int = 30
     episode_length: int = 420  # steps: 14 s, room for the demonstrated 9-11 s to the release
     world_seed: int = 0
-    seed_base: int = EVAL_SEED  # lerobot-eval's --seed: episode number = reset seed - seed_base
+    seed_base: int = 0  # episode number = reset seed - seed_base: lerobot-eval's default seed plays 1000..
     box_spread: float = 1.0  # where boxes appear: 1 anywhere in their area, 0 always at its centre
     # ablation: the expert drives until this long (s) before its carry starts, the policy from then on
     handover_s: float | None = None

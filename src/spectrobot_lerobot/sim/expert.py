@@ -3,9 +3,13 @@
 It knows the box's content (as the human operator of the paper's demonstrations did) but uses it only
 from the carry on: everything before the carry (timing, shake, grasp point, the hold) is drawn from
 (seed, episode) alone, so actions, joints and the top camera are identical for the four contents until
-the decision. It varies its timing, shake and waypoints from episode to episode like a person would.
-Pure function of the episode and the time since the box appeared, so the teleoperator, the env, the
-dataset generator and the tests share it. The timeline is in docs/simulation.md.
+the decision. It moves as a trained operator does, so that a policy can learn it from what it observes:
+only the durations before the lift, the grasp point and the shake's amplitude vary per episode; from the
+lift on, the timeline is fixed (lift, then at once a shake of one frequency and cycle count, a still hold
+of fixed length, and a carry that goes straight to its bin in a fixed time). What the arm does next thus
+follows from where it is in the lift, which its joint positions show. Pure function of the episode and
+the time since the box appeared, so the teleoperator, the env, the dataset generator and the tests share
+it. The timeline is in docs/simulation.md.
 """
 
 from __future__ import annotations
@@ -20,67 +24,61 @@ from .world import BIN_PAN_DEG, BIN_R, HOME, HOME_PITCH, HOME_TIP, Episode, bin_
 OPEN, CLOSED = 80.0, 5.0
 HOVER_Z, GRASP_Z, CARRY_Z, DROP_Z = 0.09, 0.035, 0.12, 0.10  # tip heights, m
 GRASP_PITCH, CARRY_PITCH = 180.0, 135.0  # gripper vertical to grasp; tilted once lifted (keeps the wrist in reach)
-#: Phase names and their nominal durations (s); each varies by +-15 % per episode, the hold is drawn apart
-#: and the carry's length follows from the bin's direction (CARRY_DEG_S).
-PHASES = (("reach", 1.1), ("descend", 0.7), ("close", 0.5), ("lift", 0.8), ("shake", 2.6), ("hold", 0.0),
-          ("carry", 0.0), ("lower", 0.6), ("open", 0.5), ("return", 1.2))
-PHASE_NAMES = tuple(name for name, _ in PHASES)
-#: The shake: vertical, amplitude (m) and frequency (Hz) drawn per episode. amplitude x (2 pi f)^2 is
-#: 1.7-2.2 g, so the contents leave the box floor on every cycle (and the box reaches >= 1.5 g through the
-#: servo's and the control rate's attenuation).
+#: The shake: vertical, one frequency and one cycle count for every episode (a phase the policy can keep),
+#: starting the moment the lift ends; only its amplitude (m) is drawn per episode. amplitude x (2 pi f)^2
+#: is 1.9-2.1 g, so the contents leave the box floor on every cycle (and the box reaches >= 1.5 g through
+#: the servo's attenuation).
 SHAKE_M = (0.040, 0.046)
-SHAKE_HZ = (3.25, 3.5)
+SHAKE_HZ = 3.4
+SHAKE_CYCLES = 8
+SHAKE_S = SHAKE_CYCLES / SHAKE_HZ  # 2.35 s
 SHAKE_RAMP_S = 0.35  # smooth (C2) ramp of the shake amplitude at both ends
-#: The still hold between the end of the shake and the carry (s): longer than the short windows (0.36 s)
-#: plus the contents' settling (< 0.2 s) plus the recipes' commit horizon (n_action_steps = 10 at
-#: 30 fps: 0.33 s), so a short-window image no longer holds the shake when the bin is chosen.
-HOLD_S = (1.25, 1.65)
-#: The carry pans at one speed profile whatever the bin (smooth ramp up, cruise, ramp down), and moves
-#: radially to the bins' circle over a fixed CARRY_RADIAL_S, so for its first second (the nearest bin is
-#: reached later) the motors sound the same for every content: only the shake tells the contents apart.
-CARRY_DEG_S = 32.0
-CARRY_RAMP_S = 0.35
-CARRY_RADIAL_S = 1.2
+#: The still hold between the end of the shake and the carry (s): longer than the short window (0.36 s at
+#: 20 kS/s, n_FFT 64) plus the contents' settling (< 0.2 s), so a short-window image no longer holds the
+#: shake when the bin is chosen, while the reference window (2.87 s) still does.
+HOLD_S = 1.0
+#: The carry goes straight to its bin: pan and radius each follow one C2 move of CARRY_S, so the bin shows
+#: in the motion from the carry's first frame (the decision is the policy's own action).
+CARRY_S = 1.5
+#: Nominal phase durations (s). Only those before the lift vary (+-15 % per episode): from the lift on,
+#: what comes next follows from the arm's position.
+PHASES = (("reach", 1.1), ("descend", 0.7), ("close", 0.5), ("lift", 1.4), ("shake", SHAKE_S), ("hold", HOLD_S),
+          ("carry", CARRY_S), ("lower", 0.6), ("open", 0.5), ("return", 1.2))
+PHASE_NAMES = tuple(name for name, _ in PHASES)
+VARIED = ("reach", "descend", "close")
+
 
 @dataclass(frozen=True)
 class Plan:
     """One episode's timing and style, drawn from the episode's seed (never from its content)."""
 
     durations: tuple[float, ...]  # one per PHASES entry
-    shake_hz: float
     shake_m: float  # vertical shake amplitude
     offset: tuple[float, float]  # grasp point offset on the box, m
+    shake_hz: float = SHAKE_HZ
 
     @staticmethod
     def draw(seed: int, episode: int) -> Plan:
-        rng = np.random.default_rng([seed, episode, 31])
-        durations = [float(d * rng.uniform(0.85, 1.15)) for _, d in PHASES]
-        shake_hz, shake_m = float(rng.uniform(*SHAKE_HZ)), float(rng.uniform(*SHAKE_M))
+        rng = np.random.default_rng([seed, episode, 41])
+        durations = tuple(float(d * rng.uniform(0.85, 1.15)) if name in VARIED else d for name, d in PHASES)
+        shake_m = float(rng.uniform(*SHAKE_M))
         offset = (float(rng.normal(0, 0.004)), float(rng.normal(0, 0.004)))
-        durations[PHASE_NAMES.index("hold")] = float(np.random.default_rng([seed, episode, 37]).uniform(*HOLD_S))
-        return Plan(tuple(durations), shake_hz, shake_m, offset)
+        return Plan(durations, shake_m, offset)
 
     def durations_for(self, content: str, origin: np.ndarray) -> tuple[float, ...]:
-        """The phase durations for a box of `content` that appeared at `origin`: the carry's follows
-        from the pan angle to the content's bin."""
-        carry = carry_duration(self.carry_pan_deg(content, origin))
-        return tuple(carry if name == "carry" else d for name, d in zip(PHASE_NAMES, self.durations, strict=True))
+        """The phase durations for a box of `content` that appeared at `origin` (every carry takes
+        CARRY_S, so they do not depend on the content; kept for the callers that ask per content)."""
+        return self.durations
 
     def carry_pan_deg(self, content: str, origin: np.ndarray) -> float:
         grasp_pan = math.degrees(math.atan2(origin[1] + self.offset[1], origin[0] + self.offset[0]))
         return BIN_PAN_DEG[content] - grasp_pan
 
     def start(self, phase: str) -> float:
-        """Seconds after the box appeared at which `phase` begins (phases up to the carry: they do not
-        depend on the content)."""
-        index = PHASE_NAMES.index(phase)
-        if index > PHASE_NAMES.index("carry"):
-            raise ValueError(f"the start of {phase!r} depends on the content: use durations_for()")
-        return sum(self.durations[:index])
+        """Seconds after the box appeared at which `phase` begins."""
+        return sum(self.durations[:PHASE_NAMES.index(phase)])
 
     def end(self, phase: str) -> float:
-        if PHASE_NAMES.index(phase) >= PHASE_NAMES.index("carry"):
-            raise ValueError(f"the end of {phase!r} depends on the content: use durations_for()")
         return self.start(phase) + self.durations[PHASE_NAMES.index(phase)]
 
     @property
@@ -92,31 +90,6 @@ class Plan:
     def shake_peak_accel(self) -> float:
         """The commanded shake's peak vertical acceleration, m/s^2: amplitude x (2 pi f)^2."""
         return self.shake_m * (2 * math.pi * self.shake_hz) ** 2
-
-
-def carry_duration(pan_deg: float) -> float:
-    """How long the carry takes for a pan of `pan_deg` (ramps of CARRY_RAMP_S cover half their speed's
-    distance each)."""
-    cruise = abs(pan_deg) - CARRY_DEG_S * CARRY_RAMP_S
-    return 2 * CARRY_RAMP_S + max(cruise, 0.0) / CARRY_DEG_S
-
-
-def carry_progress(t: float, pan_deg: float) -> float:
-    """Degrees panned `t` s into the carry: the same profile for every bin until the nearest is near."""
-    v, ramp = CARRY_DEG_S, CARRY_RAMP_S
-    total, duration = abs(pan_deg), carry_duration(pan_deg)
-
-    def ramp_distance(tau: float) -> float:  # integral of v * smootherstep(tau / ramp)
-        u = min(max(tau / ramp, 0.0), 1.0)
-        return v * ramp * (u ** 6 - 3 * u ** 5 + 2.5 * u ** 4)
-
-    if t >= duration:
-        return total
-    if t > duration - ramp:  # slowing down into the bin
-        return total - ramp_distance(duration - t)
-    if t < ramp:
-        return ramp_distance(t)
-    return v * ramp / 2 + v * (t - ramp)
 
 
 def _ease(u: float) -> float:
@@ -154,7 +127,7 @@ def expert_point(ep: Episode, now: float, seed: int) -> tuple[float, ...]:
     """The commanded tip (x, y, z, gripper, pitch) at world time `now`."""
     plan = Plan.draw(seed, ep.index)
     points = waypoints(ep, plan)
-    durations = plan.durations_for(ep.content, ep.origin)
+    durations = plan.durations
     ends = np.cumsum(durations)
     elapsed = now - ep.start_time
     phase = int(np.searchsorted(ends, elapsed, side="right"))
@@ -169,11 +142,12 @@ def expert_point(ep: Episode, now: float, seed: int) -> tuple[float, ...]:
     if name == "shake":  # up and down, hard enough that the contents leave the box floor
         ramp = _smoother(min(t, duration - t) / SHAKE_RAMP_S)
         z += plan.shake_m * ramp * math.sin(2 * math.pi * plan.shake_hz * t)
-    elif name == "carry":  # pan at the common speed profile, radius to the bins' circle in a fixed time
+    elif name == "carry":  # pan and radius to the content's bin in one C2 move each, from the first frame
         pan_deg = plan.carry_pan_deg(ep.content, ep.origin)
-        pan = math.atan2(a[1], a[0]) + math.copysign(math.radians(carry_progress(t, pan_deg)), pan_deg)
+        v = _smoother(t / duration)
+        pan = math.atan2(a[1], a[0]) + math.radians(pan_deg) * v
         r0 = math.hypot(a[0], a[1])
-        r = r0 + (BIN_R - r0) * _ease(t / CARRY_RADIAL_S)
+        r = r0 + (BIN_R - r0) * v
         x, y = r * math.cos(pan), r * math.sin(pan)
     return (x, y, z, grip, pitch)
 

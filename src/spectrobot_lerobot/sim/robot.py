@@ -129,6 +129,16 @@ class SpectrobotSimSO101(Robot):
             raise
         self._connected = True
         self._reset_episodes()
+        self._warn_blind_cameras()
+
+    def _warn_blind_cameras(self) -> None:
+        """A spectrobot camera whose source is not the world's sensor records a signal that ignores the box
+        (`source: {type: simulated}` streams a fixed test signal): legal, but rarely what was meant."""
+        for name, cam in self.config.cameras.items():
+            source = getattr(getattr(cam, "source", None), "type", None)
+            if getattr(cam, "type", None) == "spectrobot" and source not in (None, "sim_world"):
+                log.warning("spectrobot: camera %r on %s has source type %r, which does not hear the box; the "
+                            "gripper's sensor is source: {type: sim_world}", name, self, source)
 
     def _require_world(self) -> World:
         if not self._connected or self.world is None:
@@ -161,7 +171,7 @@ class SpectrobotSimSO101(Robot):
             return
         if self.config.labels_path is not None:
             write_episode(self.config.labels_path, episode=self._episodes, true=ep.content, chosen=ep.delivered,
-                          success=ep.success, steps=self._steps)
+                          success=ep.success, steps=self._steps, lifted=ep.lifted, peak_g=ep.peak_accel / 9.81)
         self._episodes += 1
 
     def get_observation(self) -> dict[str, Any]:

@@ -97,6 +97,7 @@ class Episode:
     lifted: bool = False  # was ever lifted off the table
     delivered: str | None = None  # the bin it was released over, if any
     released: bool = False
+    peak_accel: float = 0.0  # the held box's largest vertical acceleration, m/s^2 (did the shake happen?)
     rattle: Rattle | None = field(default=None, repr=False)
 
     @property
@@ -261,7 +262,8 @@ class World:
             ep.held = True
         if ep.held:
             ep.box = tip.copy()
-            ep.lifted |= tip[2] > BOX_HALF + 0.03
+            ep.peak_accel = max(ep.peak_accel, abs(box_accel))
+            ep.lifted |= bool(tip[2] > BOX_HALF + 0.03)
             if gripper > RELEASE_OPEN:
                 self._release(ep)
         if ep.held and ep.rattle is not None:

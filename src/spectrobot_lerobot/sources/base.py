@@ -142,6 +142,25 @@ class SampleBlock:
 
 
 @dataclass(frozen=True)
+class SampleStorage:
+    """The device's own sample type, for keeping samples exactly in less space (the raw sidecar): the source's
+    float64 value is (stored - offset) * scale, computed in float64 in that order (the subtraction skipped
+    when offset is 0, the product when scale is None), as the source itself converts them."""
+
+    dtype: str = "float64"
+    scale: float | None = None
+    offset: float = 0.0
+
+    def decode(self, stored: np.ndarray) -> np.ndarray:
+        out = stored.astype(np.float64)
+        if self.offset:
+            out -= self.offset
+        if self.scale is not None:
+            out *= self.scale
+        return out
+
+
+@dataclass(frozen=True)
 class ChannelInfo:
     """What a backend tells about a channel it agreed to stream."""
 
@@ -149,6 +168,7 @@ class ChannelInfo:
     name: str  # human-readable, e.g. "AI0" or "ch1"
     sample_rate: float
     unit: str
+    storage: SampleStorage = SampleStorage()  # how its samples are kept exactly (default: as float64)
 
 
 @dataclass(frozen=True)

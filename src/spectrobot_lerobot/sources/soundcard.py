@@ -33,7 +33,7 @@ import numpy as np
 
 from ..checks import number_problem
 from ..errors import SourceConfigError, SourceConnectionError, SourceLostError
-from .base import ChannelInfo, Source, SourceConfig, SourceSpec, contiguous_runs, open_sources
+from .base import ChannelInfo, SampleStorage, Source, SourceConfig, SourceSpec, contiguous_runs, open_sources
 
 log = logging.getLogger(__name__)
 
@@ -346,7 +346,8 @@ class SoundcardSource(Source):
             self._keys.add(key)
             self._start()
         return ChannelInfo(key=key, name=f"in{ch}", sample_rate=self.sample_rate,
-                           unit=UNIT_FS if full_scale is None else UNIT_V)
+                           unit=UNIT_FS if full_scale is None else UNIT_V,
+                           storage=SampleStorage("float32", key[1]))  # PortAudio's float32, times full_scale_v
 
     def _start(self) -> None:
         """Start capturing at the first subscription (no sample is captured for nobody)."""

@@ -37,7 +37,7 @@ import numpy as np
 from ..checks import bool_problem, number_problem, text_problem
 from ..errors import SourceConfigError, SourceConnectionError, SourceLostError
 from . import teensy_protocol as tp
-from .base import ChannelInfo, Source, SourceConfig, SourceSpec, contiguous_runs, open_sources
+from .base import ChannelInfo, SampleStorage, Source, SourceConfig, SourceSpec, contiguous_runs, open_sources
 
 log = logging.getLogger(__name__)
 
@@ -313,7 +313,9 @@ class TeensySource(Source):
                 wanted = {**self._channels, ch: code}
                 self._check_aggregate(wanted)
                 self._restart(wanted)
-        return ChannelInfo(key=ch, name=f"AIN{ch}", sample_rate=self.sample_rate, unit="V")
+        span, bipolar = tp.RANGES[code]  # kept as the ADC's codes: tp.codes_to_volts, step for step
+        storage = SampleStorage("uint16", span / 65536.0, 32768.0 if bipolar else 0.0)
+        return ChannelInfo(key=ch, name=f"AIN{ch}", sample_rate=self.sample_rate, unit="V", storage=storage)
 
     def _remove_channel(self, key: Hashable) -> None:
         with self._port():

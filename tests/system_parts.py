@@ -1,0 +1,49 @@
+"""The system parts the tests drive (openDAQ's wheel, a C compiler, the ARM compiler, Xvfb, PortAudio,
+PulseAudio, LeRobot's diffusion extra). A test whose part is missing is skipped here, with its reason in
+the summary (`-rs`), and fails where `CI=true`: a CI run never passes by skipping what it was meant to test.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import shutil
+from types import ModuleType
+from typing import NoReturn
+
+import pytest
+
+
+def in_ci() -> bool:
+    return os.environ.get("CI", "").strip().lower() in ("true", "1", "yes")
+
+
+def missing(what: str, install: str) -> NoReturn:
+    """Skip (locally) or fail (CI=true) the current test: `what` is missing, `install` brings it."""
+    message = f"{what} is missing; install: {install}"
+    if in_ci():
+        pytest.fail(f"CI=true and {message}", pytrace=False)
+    pytest.skip(message)
+
+
+def require_module(name: str, what: str, install: str) -> ModuleType:
+    try:
+        return importlib.import_module(name)
+    except (ImportError, OSError) as exc:  # OSError: a wheel whose shared library cannot load
+        missing(f"{what} ({type(exc).__name__}: {exc})", install)
+
+
+def require_program(program: str, what: str, install: str) -> str:
+    path = shutil.which(program)
+    if path is None:
+        missing(f"{what} ({program} is not on PATH)", install)
+    return path
+
+
+OPENDAQ = ("opendaq", "openDAQ's Python wheel", "pip install -e '.[dev]' (or pip install 'opendaq>=3.40')")
+CC = "cc", "apt-get install --no-install-recommends gcc (or set CC)"
+ARM_GCC = "arm-none-eabi-gcc", "apt-get install --no-install-recommends gcc-arm-none-eabi"
+XVFB = "Xvfb", "apt-get install --no-install-recommends xvfb"
+PORTAUDIO = "apt-get install --no-install-recommends libportaudio2, and pip install -e '.[dev]' (sounddevice)"
+PULSEAUDIO = "apt-get install --no-install-recommends pulseaudio pulseaudio-utils libasound2-plugins"
+DIFFUSERS = "pip install -e '.[dev]' (or pip install 'diffusers>=0.38,<0.40')"
