@@ -35,6 +35,9 @@ export HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}" HF_HOME="${HF_HOME:-$WORK/hf}"
 TACTILE="{height: 64, n_fft: $N_FFT}"
 mkdir -p "$WORK"
 stage() { echo "spectrobot: $(date +%T) $*" >&2; }
+# experiment tracking off: LeRobot 0.6 names it wandb, 0.7 trackio (on by default there)
+TRACKING_OFF="$(python -c 'import dataclasses as d, lerobot.configs.train as t
+print("--trackio.enable=false" if "trackio" in {f.name for f in d.fields(t.TrainPipelineConfig)} else "--wandb.enable=false")')"
 
 # 1. expert demonstrations, written in simulated time (the same features lerobot-record writes)
 stage "dataset: $EPISODES episodes -> $WORK/dataset"
@@ -53,7 +56,7 @@ if [ "$RESUME" = true ]; then
 else
   lerobot-train --dataset.repo_id=local/shake_sort --dataset.root="$WORK/dataset" "${ACT[@]}" \
     --steps="$STEPS" --batch_size=8 --num_workers="$WORKERS" --log_freq="$LOG_FREQ" --save_freq="$SAVE_FREQ" \
-    --wandb.enable=false --output_dir="$WORK/train" "${TRAIN_ARGS[@]}"
+    "$TRACKING_OFF" --output_dir="$WORK/train" "${TRAIN_ARGS[@]}"
 fi
 POLICY="$WORK/train/checkpoints/last/pretrained_model"
 
