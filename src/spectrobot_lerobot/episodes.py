@@ -125,7 +125,8 @@ def read_episodes(paths: str | Path | Iterable[str | Path]) -> list[EpisodeLabel
         try:
             text = file.read_text(encoding="utf-8")
         except UnicodeDecodeError as exc:
-            raise ValueError(f"{file}: not a UTF-8 text file of JSON lines ({exc.reason} at byte {exc.start})") from None
+            raise ValueError(f"{file}: not a UTF-8 text file of JSON lines ({exc.reason} at byte {exc.start})"
+                             ) from None
         for number, line in enumerate(text.splitlines(), start=1):
             if not line.strip():
                 continue
