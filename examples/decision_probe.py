@@ -4,7 +4,8 @@ For each dataset episode, the observation `--before` frames before the expert's 
 the recipe's policy, executing 100-action chunks, replans in the hold) goes through the policy as
 lerobot-eval runs it (`analysis.predictor`). Printed per true content, with the tactile image as recorded
 and blanked (all pixels 0, the `blank` camera's image): the planned pan at the end of the carry, in degrees
-(the bins lie at pan -80, -50, +50, +80 deg), and the bin nearest to it: the learnability ladder's rung (b)
+(the bins lie at pan -80, -50, +50, +80 deg), and the bin nearest to it (none when the pan stays nearer
+the grasp, 0 deg, than any bin: no carry): the learnability ladder's rung (b)
 counts the episodes whose planned bin is the content's own, all four bins. A policy that uses touch plans
 content-dependent carries that collapse when the tactile image is blanked.
 Run: .venv/bin/python examples/decision_probe.py POLICY_DIR DATASET_ROOT [--episodes 40] [--before 12]
@@ -64,7 +65,9 @@ def main() -> None:
             chunk = predict(o)[0].numpy()  # normalised units: back to degrees with the dataset's stats
             pan = float(chunk[at, 0] * std + mean)
             planned[condition] = pan
-            planned[f"{condition}_bin"] = names[int(np.argmin(np.abs(pans - pan)))]
+            # no carry (the pan stays nearer the grasp, 0 deg, than any bin) chooses no bin
+            near = int(np.argmin(np.abs(pans - pan)))
+            planned[f"{condition}_bin"] = names[near] if abs(pans[near] - pan) < abs(pan) else None
         expert = float(ds[min(frame + at, ends[ep] - 1)]["action"][0])
         rows.append({"episode": ep, "true": labels[ep].true, **planned, "expert_deg": expert})
     print(f"planned pan (deg) at the carry's end (chunk step {at}), {args.before} frames before the carry; "
