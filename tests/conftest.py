@@ -30,7 +30,9 @@ def no_leaked_sources():
 RECIPE = Path(__file__).parents[1] / "examples" / "cpu_recipe.sh"
 TINY_ACT = ("--policy.dim_model=64 --policy.dim_feedforward=128 --policy.n_encoder_layers=1 "
             "--policy.n_decoder_layers=1 --policy.n_vae_encoder_layers=1 --policy.chunk_size=10 "
-            "--policy.n_action_steps=10 --policy.optimizer_lr=1e-3 --policy.optimizer_lr_backbone=1e-3 --log_freq=10")
+            "--policy.n_action_steps=10 --policy.optimizer_lr=1e-3 --policy.optimizer_lr_backbone=1e-3 --log_freq=10 "
+            # the recipe trains without the VAE; the guard keeps it, so its loss (L1 + KL) halves in 150 steps
+            "--policy.use_vae=true")
 
 
 @dataclass(frozen=True)

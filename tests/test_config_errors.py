@@ -17,13 +17,19 @@ from lerobot.scripts import lerobot_eval, lerobot_record, lerobot_rollout
 
 from spectrobot_lerobot.cli.common import CliError, parse_config
 from spectrobot_lerobot.cli.view import ViewConfig
-from spectrobot_lerobot.config import camera_config
+from spectrobot_lerobot.config import camera_config, source_names
 
 BIN = Path(sys.executable).parent
 RECORD = ["lerobot-record", "--robot.type=spectrobot_sim_so101", "--teleop.type=spectrobot_sim_expert",
           "--dataset.repo_id=local/x", "--dataset.root=/nonexistent/never-written", "--dataset.single_task=x",
           "--dataset.num_episodes=1", "--dataset.push_to_hub=false", "--play_sounds=false"]
-TYPES = "types: opendaq, sim_world, simulated, soundcard, teensy"
+TYPES = "types: opendaq, sim_world, simulated, soundcard, teensy"  # what a fresh process registers
+
+
+def live(line: str) -> str:
+    """`line` as this process says it: the suite registers test source types too (tests/test_sensors.py)."""
+    return line.replace(TYPES, "types: " + ", ".join(sorted(source_names())))
+
 LEROBOTS_LINE = "error: `robot.cameras.tactile`: invalid spectrobot camera (the line above says why)"
 
 # (the camera mapping, the whole line lerobot-record prints first, after "spectrobot: invalid camera 'tactile': ")
@@ -79,7 +85,7 @@ def stock_parse(main, argv: list[str], monkeypatch, capsys) -> tuple[int, list[s
 def test_lerobot_record_prints_one_line_per_refused_camera(camera, line, monkeypatch, capsys):
     code, err = stock_parse(lerobot_record.main, [*RECORD, f"--robot.cameras={{tactile: {camera}}}"], monkeypatch,
                             capsys)
-    assert (code, err) == (1, [f"spectrobot: invalid camera 'tactile': {line}", LEROBOTS_LINE])
+    assert (code, err) == (1, [f"spectrobot: invalid camera 'tactile': {live(line)}", LEROBOTS_LINE])
 
 
 def test_the_camera_is_named_as_the_robot_names_it(monkeypatch, capsys):
@@ -99,7 +105,7 @@ def test_lerobot_rollout_prints_our_line_first(monkeypatch, capsys):
             "--robot.cameras={tactile: {type: spectrobot, source: {type: opendq}}}", "--policy.path=/nonexistent"]
     code, err = stock_parse(lerobot_rollout.main, argv, monkeypatch, capsys)
     assert code == 1 and err[0] == f"spectrobot: invalid camera 'tactile': source.type='opendq' is unknown; did you " \
-                                   f"mean opendaq?; {TYPES}"
+                                   f"mean opendaq?; {live(TYPES)}"
     assert err[1].startswith("error: `robot`:") and "Traceback" not in "".join(err)
 
 
@@ -170,7 +176,7 @@ def test_the_installed_scripts_print_no_traceback(script, args, first):
 def test_the_tools_give_the_same_messages(argv, line):
     with pytest.raises(CliError) as err:
         parse_config(ViewConfig, argv)
-    assert str(err.value) == line
+    assert str(err.value) == live(line)
 
 
 def test_the_python_api_gives_the_same_messages_as_value_errors():

@@ -250,4 +250,4 @@ def test_labels_that_are_not_utf8_are_refused_naming_the_file(work, capsys):
     code = run_main(main, [f"--policy.path={checkpoint(work)}", f"--dataset.root={work / 'dataset'}",
                            f"--out={work / 'latin'}", *FAST, f"--labels={labels}"])
     err = capsys.readouterr().err
-    assert code == 2 and f"labels {labels}: not UTF-8 text" in err, err
+    assert code == 2 and f"labels: {labels}: not a UTF-8 text file" in err, err

@@ -105,10 +105,7 @@ def episode_labels(cfg: SaliencyConfig, episodes: list[int]) -> tuple[dict[int, 
     path = cfg.labels or cfg.dataset.root / EPISODES_FILENAME
     try:
         labels = read_episodes([path])
-    except UnicodeDecodeError as exc:  # read_episodes' message would not name the file
-        raise CliError(f"labels {path}: not UTF-8 text ({exc.reason} at byte {exc.start}); the episode labels are "
-                       "a UTF-8 JSON-lines file (--labels=FILE)") from None
-    except (FileNotFoundError, ValueError) as exc:
+    except (FileNotFoundError, ValueError) as exc:  # read_episodes names the file (a non-UTF-8 one too)
         raise CliError(f"labels: {exc} (the episode labels give each episode's class and success; "
                        "--labels=FILE)") from None
     by_episode: dict[int, EpisodeLabel] = {}
