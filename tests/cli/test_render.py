@@ -6,6 +6,7 @@ from __future__ import annotations
 import av
 import numpy as np
 import pytest
+from audio_files import write_audio
 
 from spectrobot_lerobot import SpectrobotCameraConfig
 from spectrobot_lerobot.cli.render import main
@@ -86,21 +87,8 @@ def test_bad_settings_name_the_setting(argv, words, capsys, tmp_path, monkeypatc
 
 
 def write_multichannel(path, x: np.ndarray, rate: int, codec: str, fmt: str) -> None:
-    """(n, channels) samples written by PyAV in 4096-sample frames: packed (s16: interleaved, one plane) or
-    planar (s16p: one plane per channel)."""
-    layout = {2: "stereo", 3: "2.1"}[x.shape[1]]
-    pcm = np.round(np.clip(x, -1, 1) * 32767).astype(np.int16)
-    with av.open(str(path), "w") as container:
-        stream = container.add_stream(codec, rate=rate, layout=layout)
-        for i in range(0, len(pcm), 4096):
-            part = pcm[i:i + 4096]
-            data = np.ascontiguousarray(part.T if fmt == "s16p" else part.reshape(1, -1))
-            frame = av.AudioFrame.from_ndarray(data, format=fmt, layout=layout)
-            frame.sample_rate, frame.pts = rate, i
-            for packet in stream.encode(frame):
-                container.mux(packet)
-        for packet in stream.encode():
-            container.mux(packet)
+    """(n, channels) samples written by PyAV: packed (s16) or planar (s16p) frames."""
+    write_audio(path, x, rate, codec, fmt)
     with av.open(str(path)) as container:  # the layout the decoder really hands back is the one under test
         frame = next(container.decode(audio=0))
         assert frame.format.is_planar == (fmt == "s16p") and frame.layout.nb_channels == x.shape[1]

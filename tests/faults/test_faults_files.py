@@ -12,30 +12,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-import av
 import numpy as np
 import pytest
+from audio_files import write_audio
 
 BIN = Path(sys.executable).parent
 FS = 48_000
-
-
-def audio(path: Path, x: np.ndarray, rate: int, codec: str = "pcm_s16le", fmt: str = "s16") -> Path:
-    """(n, channels) samples in [-1, 1] written by PyAV: packed (s16, flt) or planar (s16p, fltp) frames."""
-    layout = {1: "mono", 2: "stereo", 3: "2.1", 4: "quad"}[x.shape[1]] if x.size else "mono"
-    with av.open(str(path), "w") as container:
-        stream = container.add_stream(codec, rate=rate, layout=layout)
-        for i in range(0, len(x), 4096):
-            part = x[i:i + 4096]
-            pcm = np.round(part * 32767).astype(np.int16) if fmt.startswith("s16") else part.astype(np.float32)
-            pcm = np.ascontiguousarray(pcm.T if fmt.endswith("p") else pcm.reshape(1, -1))
-            frame = av.AudioFrame.from_ndarray(pcm, format=fmt, layout=layout)
-            frame.sample_rate, frame.pts = rate, i
-            for packet in stream.encode(frame):
-                container.mux(packet)
-        for packet in stream.encode():
-            container.mux(packet)
-    return path
 
 
 def empty_wav(path: Path) -> Path:
@@ -86,33 +68,33 @@ ATTACKS = [
     Attack("empty WAV", lambda d: empty_wav(d / "x.wav"), (), 2, ("holds no audio samples",)),
     Attack("not audio", lambda d: (d / "x.wav").write_bytes(b"RIFF nonsense") and d / "x.wav", (), 2,
            ("not an audio file PyAV can decode",)),
-    Attack("--at_s=nan", lambda d: audio(d / "x.wav", tones(1, FS, [1000]), FS), ("--at_s=nan",), 2,
+    Attack("--at_s=nan", lambda d: write_audio(d / "x.wav", tones(1, FS, [1000]), FS), ("--at_s=nan",), 2,
            ("at_s=nan is invalid",)),
-    Attack("--at_s past the end", lambda d: audio(d / "x.wav", tones(1, FS, [1000]), FS), ("--at_s=5",), 2,
+    Attack("--at_s past the end", lambda d: write_audio(d / "x.wav", tones(1, FS, [1000]), FS), ("--at_s=5",), 2,
            ("at_s=5 is invalid", "lasts 1.000 s")),
-    Attack("--fps=0", lambda d: audio(d / "x.wav", tones(1, FS, [1000]), FS), ("--fps=0",), 2,
+    Attack("--fps=0", lambda d: write_audio(d / "x.wav", tones(1, FS, [1000]), FS), ("--fps=0",), 2,
            ("fps=0 is invalid: allowed 1..240",), "out.npy"),
-    Attack("--fps=100000", lambda d: audio(d / "x.wav", tones(1, FS, [1000]), FS), ("--fps=100000",), 2,
+    Attack("--fps=100000", lambda d: write_audio(d / "x.wav", tones(1, FS, [1000]), FS), ("--fps=100000",), 2,
            ("fps=100000 is invalid: allowed 1..240",), "out.npy"),
-    Attack("--channels past the file's", lambda d: audio(d / "x.wav", tones(1, FS, [1000, 3000]), FS),
+    Attack("--channels past the file's", lambda d: write_audio(d / "x.wav", tones(1, FS, [1000, 3000]), FS),
            ("--channels=[2]",), 2, ("channels=[2] is invalid", "channels 0..1")),
-    Attack("--channels repeated", lambda d: audio(d / "x.wav", tones(1, FS, [1000, 3000]), FS),
+    Attack("--channels repeated", lambda d: write_audio(d / "x.wav", tones(1, FS, [1000, 3000]), FS),
            ("--channels=[1, 1]",), 2, ("channels=[1, 1] is invalid",)),
     Attack("a 1 MS/s npy", lambda d: npy(d / "x.npy", np.random.default_rng(1).standard_normal(1_200_000)),
            ("--sample_rate=1000000",), 0, ("1.20 s at 1e+06 S/s",)),
-    Attack("a 384 kHz WAV", lambda d: audio(d / "x.wav", tones(1, 384_000, [50_000]), 384_000), (), 0,
+    Attack("a 384 kHz WAV", lambda d: write_audio(d / "x.wav", tones(1, 384_000, [50_000]), 384_000), (), 0,
            ("1.00 s at 384000 S/s",)),
-    Attack("f_max 20000 on a 48 kS/s WAV", lambda d: audio(d / "x.wav", tones(1, FS, [1000]), FS),
+    Attack("f_max 20000 on a 48 kS/s WAV", lambda d: write_audio(d / "x.wav", tones(1, FS, [1000]), FS),
            ("--camera={f_max: 20000}",), 0, ("1.00 s at 48000 S/s",)),
-    Attack("f_max above the file's Nyquist", lambda d: audio(d / "x.wav", tones(1, FS, [1000]), FS),
+    Attack("f_max above the file's Nyquist", lambda d: write_audio(d / "x.wav", tones(1, FS, [1000]), FS),
            ("--camera={f_max: 30000}",), 2, ("f_max=30000 is invalid", "24000", "x.wav, sampled at 48000 S/s")),
-    Attack("an unknown camera setting", lambda d: audio(d / "x.wav", tones(1, FS, [1000]), FS),
+    Attack("an unknown camera setting", lambda d: write_audio(d / "x.wav", tones(1, FS, [1000]), FS),
            ("--camera={nfft: 64}",), 2, ("camera: nfft unknown", "n_fft")),
-    Attack("camera.channels instead of --channels", lambda d: audio(d / "x.wav", tones(1, FS, [1000]), FS),
+    Attack("camera.channels instead of --channels", lambda d: write_audio(d / "x.wav", tones(1, FS, [1000]), FS),
            ("--camera={channels: [0, 1]}",), 2, ("camera.channels is invalid here", "--channels")),
     Attack("a negative sample rate", lambda d: npy(d / "x.npy", NOISE), ("--sample_rate=-5",), 2,
            ("sample_rate=-5", "allowed (0, 1e+07] S/s")),
-    Attack("a rate against the file's", lambda d: audio(d / "x.wav", tones(1, FS, [1000]), FS),
+    Attack("a rate against the file's", lambda d: write_audio(d / "x.wav", tones(1, FS, [1000]), FS),
            ("--sample_rate=44100",), 2, ("sample_rate=44100 is invalid", "48000")),
 ]
 

@@ -51,7 +51,7 @@ class Run:
         return np.array(self.times) - self.episode.start_time
 
     def durations(self) -> tuple[float, ...]:
-        return self.plan.durations_for(self.episode.content, self.episode.origin)
+        return self.plan.durations
 
     def phase_mask(self, name: str, margin: float = 0.0) -> np.ndarray:
         ends = np.cumsum(self.durations())

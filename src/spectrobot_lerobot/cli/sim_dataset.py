@@ -151,7 +151,7 @@ def _write_share(cfg: SimDatasetConfig, root: Path, episodes: range, position: i
             dataset.save_episode()
             ep = env.episode
             labels.append({"true": ep.content, "chosen": ep.delivered, "success": ep.success, "steps": steps,
-                           "lifted": ep.lifted, "peak_g": ep.peak_accel / 9.81})
+                           "lifted": ep.lifted, "peak_g": ep.peak_g})
     finally:
         dataset.finalize()
         env.close()

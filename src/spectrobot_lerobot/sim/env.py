@@ -39,8 +39,6 @@ from ..frames import FrameMaker
 from .expert import Plan, expert_action
 from .world import JOINTS, World
 
-G = 9.81  # m/s^2: labels give the box's peak acceleration in g
-
 GYM_ID = "gym_spectrobot_shake_sort/ShakeSort-v0"
 EVAL_SEED = 1000  # lerobot-eval's default --seed: its first episode's reset seed, the first held-out episode
 TASK = "Pick up the box, shake it, and put it in the bin for its content"
@@ -142,7 +140,7 @@ class ShakeSortEnv(gym.Env):
         if self.labels_path and not self._logged:
             ep = self.episode
             write_episode(self.labels_path, episode=ep.index, true=ep.content, chosen=ep.delivered, success=ep.success,
-                          seed=self._seed, steps=self._steps, lifted=ep.lifted, peak_g=ep.peak_accel / G)
+                          seed=self._seed, steps=self._steps, lifted=ep.lifted, peak_g=ep.peak_g)
             self._logged = True
 
     def render(self) -> np.ndarray:

@@ -65,11 +65,6 @@ class Plan:
         offset = (float(rng.normal(0, 0.004)), float(rng.normal(0, 0.004)))
         return Plan(durations, shake_m, offset)
 
-    def durations_for(self, content: str, origin: np.ndarray) -> tuple[float, ...]:
-        """The phase durations for a box of `content` that appeared at `origin` (every carry takes
-        CARRY_S, so they do not depend on the content; kept for the callers that ask per content)."""
-        return self.durations
-
     def carry_pan_deg(self, content: str, origin: np.ndarray) -> float:
         grasp_pan = math.degrees(math.atan2(origin[1] + self.offset[1], origin[0] + self.offset[0]))
         return BIN_PAN_DEG[content] - grasp_pan

@@ -171,7 +171,7 @@ class SpectrobotSimSO101(Robot):
             return
         if self.config.labels_path is not None:
             write_episode(self.config.labels_path, episode=self._episodes, true=ep.content, chosen=ep.delivered,
-                          success=ep.success, steps=self._steps, lifted=ep.lifted, peak_g=ep.peak_accel / 9.81)
+                          success=ep.success, steps=self._steps, lifted=ep.lifted, peak_g=ep.peak_g)
         self._episodes += 1
 
     def get_observation(self) -> dict[str, Any]:

@@ -104,6 +104,11 @@ class Episode:
     def success(self) -> bool:
         return self.delivered == self.content
 
+    @property
+    def peak_g(self) -> float:
+        """The held box's largest vertical acceleration in g, as the labels give it."""
+        return self.peak_accel / 9.81
+
 
 class World:
     """Thread-safe: the robot, the expert, the tactile source and the env may use it from any thread."""
