@@ -5,7 +5,7 @@
 # virtual environment as scripts/demo.sh does.
 #   examples/cpu_recipe.sh [WORKDIR]                       the docs/results.md run (2-core x86 CPU)
 #   EPISODES=8 STEPS=50 EVAL_EPISODES=2 examples/cpu_recipe.sh /tmp/r   a smoke run
-# Environment: EPISODES (100), STEPS (6000), SAVE_FREQ (2000), EVAL_EPISODES (40), N_FFT (512: the paper's
+# Environment: EPISODES (100), STEPS (4000), SAVE_FREQ (1000), EVAL_EPISODES (40), N_FFT (512: the paper's
 # reference; 64: its short window), WORKERS (0: on 2 cores, data workers only compete with the model),
 # RESUME (false: true continues WORKDIR/train), EPISODE_S (12, seconds per demonstration), EPISODE_LENGTH
 # (360 eval steps), TRAIN_ARGS (more lerobot-train arguments; later ones win), EVAL_ARGS (more lerobot-eval
@@ -16,15 +16,16 @@
 # episodes 0..EPISODES-1.
 # The box always starts at the same pose (--box_spread=0): the claim under test is the tactile -> bin
 # decision, not visual grasping, and a CPU budget does not buy both.
-# The policy: ACT with LeRobot's default chunk (100 actions = 3.3 s) executed whole (n_action_steps 100),
-# so a replan falls in the lift, whose position tells what comes next, and after the shake; no VAE (its KL
-# collapses on these demonstrations). Images only as large as the decision needs: tactile 64 x 224 (rows x
-# time columns: the full 2.87 s of the reference window), top camera 48 x 64.
+# The policy: ACT with LeRobot's default chunk (100 actions = 3.3 s), replanned every 10 steps (0.33 s).
+# One frame of joint positions tells where the arm is in the demonstrator's fixed timeline (the wrist roll
+# is its clock, the shake's circle its phase), so each replan continues the motion; no VAE (its KL collapses
+# on these demonstrations). Images only as large as the decision needs: tactile 64 x 224 (rows x time
+# columns: the full 2.87 s of the reference window), top camera 48 x 64.
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/../scripts/env.sh"
 cd "$ROOT"
 WORK="${1:-outputs/cpu_recipe}"
-EPISODES="${EPISODES:-100}" STEPS="${STEPS:-6000}" SAVE_FREQ="${SAVE_FREQ:-2000}"
+EPISODES="${EPISODES:-100}" STEPS="${STEPS:-4000}" SAVE_FREQ="${SAVE_FREQ:-1000}"
 EVAL_EPISODES="${EVAL_EPISODES:-40}" N_FFT="${N_FFT:-512}" WORKERS="${WORKERS:-0}" RESUME="${RESUME:-false}"
 EPISODE_S="${EPISODE_S:-12}" EPISODE_LENGTH="${EPISODE_LENGTH:-360}" HANDOVER_S="${HANDOVER_S:-0.5}"
 read -r -a TRAIN_ARGS <<< "${TRAIN_ARGS:-}"
@@ -48,7 +49,7 @@ stage "dataset: $EPISODES episodes -> $WORK/dataset"
 # 2. a reduced ACT
 ACT=(--policy.type=act --policy.device=cpu --policy.pretrained_backbone_weights=null --policy.push_to_hub=false
      --policy.dim_model=256 --policy.dim_feedforward=1024 --policy.n_encoder_layers=2 --policy.use_vae=false
-     --policy.chunk_size=100 --policy.n_action_steps=100
+     --policy.chunk_size=100 --policy.n_action_steps=10
      --policy.optimizer_lr=1e-4 --policy.optimizer_lr_backbone=1e-4)
 stage "train: $STEPS steps -> $WORK/train"
 if [ "$RESUME" = true ]; then

@@ -16,9 +16,12 @@ from spectrobot_lerobot.sim.expert import (
     GRASP_Z,
     HOVER_Z,
     PHASE_NAMES,
+    ROLL_DEG,
     SHAKE_CYCLES,
     SHAKE_HZ,
     SHAKE_M,
+    SHAKE_RADIAL,
+    SHAKE_RAMP_S,
     SHAKE_S,
     Plan,
     expert_action,
@@ -128,6 +131,8 @@ def test_every_pose_of_the_expert_is_well_inside_the_arms_reach():
             for z, pitch in ((HOVER_Z, GRASP_PITCH), (GRASP_Z, GRASP_PITCH), (CARRY_Z + SHAKE_M[1], CARRY_PITCH),
                              (CARRY_Z - SHAKE_M[1], CARRY_PITCH)):
                 worst = max(worst, reach_fraction(x, y, z, pitch))
+            out = (r + SHAKE_RADIAL * SHAKE_M[1]) / r  # the shake's circle reaches out as far as this
+            worst = max(worst, reach_fraction(x * out, y * out, CARRY_Z, CARRY_PITCH))
     worst = max(worst, reach_fraction(*HOME_TIP), reach_fraction(BIN_R, 0, CARRY_Z, CARRY_PITCH))
     assert worst < 0.95
 
@@ -276,3 +281,44 @@ def test_a_box_at_rest_is_silent_of_impacts():
 def test_targets_must_be_six_finite_angles(bad):
     with pytest.raises(ValueError, match="finite"):
         World(0).set_targets(np.array(bad))
+
+
+def test_the_wrist_roll_is_a_clock_from_the_lift_to_the_carry():
+    # one frame of joint positions tells where the arm is in the fixed timeline: the roll is 0 until the
+    # lift, then rises at one constant rate for every episode until the carry starts
+    for index in range(6):
+        plan = Plan.draw(0, index)
+        ep = World(0, FS).begin_episode(index)
+        lift, carry = plan.start("lift"), plan.decision
+        rate = ROLL_DEG / (carry - lift)
+        for t in np.linspace(0, lift, 7):
+            assert expert_action(ep, ep.start_time + t, 0)[4] == 0.0
+        for t in np.linspace(lift, carry, 9):
+            assert expert_action(ep, ep.start_time + t, 0)[4] == pytest.approx(rate * (t - lift))
+        assert rate == pytest.approx(ROLL_DEG / (Plan.draw(0, 0).decision - Plan.draw(0, 0).start("lift")))
+        assert expert_action(ep, ep.start_time + sum(plan.durations), 0)[4] == 0.0  # home again
+
+
+def test_the_shakes_phase_is_a_linear_function_of_the_measured_joints():
+    # what a policy sees is one frame of the joints the servos reached: during the shake at full amplitude
+    # a linear map of them gives the phase's sine and cosine, to a few degrees (the box at one pose, as the
+    # recipe has it). A vertical stroke alone gives only the sine: measured, 45 deg mean and 170 deg worst,
+    # since going up and coming down look alike.
+    rows, times = [], []
+    for index in range(6):
+        world = World(0, FS, box_spread=0.0)
+        ep = world.begin_episode(index)
+        plan = Plan.draw(0, index)
+        while world.time - ep.start_time < plan.end("shake"):
+            world.set_targets(expert_action(ep, world.time, 0))
+            world.step(1 / 30)
+            u = world.time - ep.start_time - plan.start("shake")
+            if SHAKE_RAMP_S + 0.1 < u < SHAKE_S - SHAKE_RAMP_S - 0.1:
+                rows.append(world.joints()[:5])
+                times.append(u)
+    angle = 2 * math.pi * SHAKE_HZ * np.array(times)
+    x = np.column_stack([np.array(rows), np.ones(len(rows))])
+    fit, *_ = np.linalg.lstsq(x, np.column_stack([np.sin(angle), np.cos(angle)]), rcond=None)
+    residual = np.abs(np.angle(np.exp(1j * (np.arctan2(*(x @ fit).T) - angle))))
+    assert len(rows) > 200
+    assert np.degrees(residual).mean() < 10 and np.degrees(residual).max() < 30, np.degrees(residual).max()

@@ -3,13 +3,17 @@
 It knows the box's content (as the human operator of the paper's demonstrations did) but uses it only
 from the carry on: everything before the carry (timing, shake, grasp point, the hold) is drawn from
 (seed, episode) alone, so actions, joints and the top camera are identical for the four contents until
-the decision. It moves as a trained operator does, so that a policy can learn it from what it observes:
-only the durations before the lift, the grasp point and the shake's amplitude vary per episode; from the
-lift on, the timeline is fixed (lift, then at once a shake of one frequency and cycle count, a still hold
-of fixed length, and a carry that goes straight to its bin in a fixed time). What the arm does next thus
-follows from where it is in the lift, which its joint positions show. Pure function of the episode and
-the time since the box appeared, so the teleoperator, the env, the dataset generator and the tests share
-it. The timeline is in docs/simulation.md.
+the decision. It moves as a trained operator does, so that a policy which sees one frame of joint
+positions can learn it: only the durations before the lift, the grasp point and the shake's amplitude vary
+per episode; from the lift on, the timeline is fixed (lift, then at once a shake of one frequency and
+cycle count, a still hold of fixed length, and a carry that goes straight to its bin in a fixed time).
+Two things make "where am I in it" readable from one frame:
+- the wrist rolls steadily from the lift's start to the carry's: a clock in the joint positions;
+- the shake is a circle in the arm's vertical plane (up-down and in-out a quarter cycle apart), so the
+  shake's phase is where the tip is on the circle; a purely vertical shake looks the same going up and
+  coming down.
+Pure function of the episode and the time since the box appeared, so the teleoperator, the env, the
+dataset generator and the tests share it. The timeline is in docs/simulation.md.
 """
 
 from __future__ import annotations
@@ -33,6 +37,12 @@ SHAKE_HZ = 3.4
 SHAKE_CYCLES = 8
 SHAKE_S = SHAKE_CYCLES / SHAKE_HZ  # 2.35 s
 SHAKE_RAMP_S = 0.35  # smooth (C2) ramp of the shake amplitude at both ends
+#: The shake's in-out (radial) amplitude over its vertical one: a quarter cycle behind, it turns the
+#: vertical stroke into an ellipse whose angle is the shake's phase. Only vertical motion rattles.
+SHAKE_RADIAL = 0.5
+#: The wrist roll's clock: 0 deg before the lift, rising at a constant rate to ROLL_DEG when the carry
+#: starts, kept through the carry and the release, back to 0 on the way home.
+ROLL_DEG = 90.0
 #: The still hold between the end of the shake and the carry (s): longer than the short window (0.36 s at
 #: 20 kS/s, n_FFT 64) plus the contents' settling (< 0.2 s), so a short-window image no longer holds the
 #: shake when the bin is chosen, while the reference window (2.87 s) still does.
@@ -99,7 +109,8 @@ def _smoother(u: float) -> float:
 
 
 def waypoints(ep: Episode, plan: Plan) -> list[tuple[float, ...]]:
-    """(x, y, z, gripper, pitch) at the end of each phase, the first entry being the start."""
+    """(x, y, z, gripper, pitch) at the end of each phase, the first entry being the start (the wrist
+    roll is the clock of `expert_point`)."""
     gx, gy = ep.origin[0] + plan.offset[0], ep.origin[1] + plan.offset[1]
     bx, by = bin_center(ep.content)
     lifted = (gx, gy, CARRY_Z, CLOSED, CARRY_PITCH)
@@ -119,7 +130,7 @@ def waypoints(ep: Episode, plan: Plan) -> list[tuple[float, ...]]:
 
 
 def expert_point(ep: Episode, now: float, seed: int) -> tuple[float, ...]:
-    """The commanded tip (x, y, z, gripper, pitch) at world time `now`."""
+    """The commanded tip (x, y, z, gripper, pitch) and wrist roll (deg) at world time `now`."""
     plan = Plan.draw(seed, ep.index)
     points = waypoints(ep, plan)
     durations = plan.durations
@@ -127,16 +138,20 @@ def expert_point(ep: Episode, now: float, seed: int) -> tuple[float, ...]:
     elapsed = now - ep.start_time
     phase = int(np.searchsorted(ends, elapsed, side="right"))
     if phase >= len(ends):
-        return points[-1]  # done: hold at home
+        return (*points[-1], 0.0)  # done: hold at home
     t = elapsed - (ends[phase - 1] if phase else 0.0)
     duration = durations[phase]
     u = _ease(t / duration) if duration > 0 else 1.0
     a, b = np.array(points[phase]), np.array(points[phase + 1])
     x, y, z, grip, pitch = a + (b - a) * u
     name = PHASE_NAMES[phase]
-    if name == "shake":  # up and down, hard enough that the contents leave the box floor
-        ramp = _smoother(min(t, duration - t) / SHAKE_RAMP_S)
-        z += plan.shake_m * ramp * math.sin(2 * math.pi * plan.shake_hz * t)
+    if name == "shake":  # a circle in the vertical plane, hard enough that the contents leave the box floor
+        ramp = plan.shake_m * _smoother(min(t, duration - t) / SHAKE_RAMP_S)
+        angle = 2 * math.pi * plan.shake_hz * t
+        z += ramp * math.sin(angle)
+        r = math.hypot(x, y)
+        scale = (r + SHAKE_RADIAL * ramp * math.cos(angle)) / r
+        x, y = x * scale, y * scale
     elif name == "carry":  # pan and radius to the content's bin in one C2 move each, from the first frame
         pan_deg = plan.carry_pan_deg(ep.content, ep.origin)
         v = _smoother(t / duration)
@@ -144,7 +159,15 @@ def expert_point(ep: Episode, now: float, seed: int) -> tuple[float, ...]:
         r0 = math.hypot(a[0], a[1])
         r = r0 + (BIN_R - r0) * v
         x, y = r * math.cos(pan), r * math.sin(pan)
-    return (x, y, z, grip, pitch)
+    return (x, y, z, grip, pitch, _roll(plan, elapsed))
+
+
+def _roll(plan: Plan, elapsed: float) -> float:
+    """The wrist roll's clock (deg): steady from the lift's start to the carry's, home on the return."""
+    start, stop = plan.start("lift"), plan.decision
+    if elapsed < plan.start("return"):
+        return ROLL_DEG * min(max((elapsed - start) / (stop - start), 0.0), 1.0)
+    return ROLL_DEG * (1.0 - _ease((elapsed - plan.start("return")) / plan.durations[-1]))
 
 
 def expert_action(ep: Episode | None, now: float, seed: int) -> np.ndarray:
@@ -155,9 +178,9 @@ def expert_action(ep: Episode | None, now: float, seed: int) -> np.ndarray:
 
 
 def _joints(point: tuple[float, ...]) -> np.ndarray:
-    x, y, z, grip, pitch = point
+    x, y, z, grip, pitch, roll = point
     q = np.empty(6)
     q[:4] = reach(x, y, z, pitch)
-    q[4] = 0.0
+    q[4] = roll
     q[5] = grip
     return q
