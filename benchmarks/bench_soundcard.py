@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from spectrobot_lerobot.cli.listen import Sonifier
+from spectrobot_lerobot.dsp.sonify import Sonifier
 
 CONDITIONS = [  # rate_in, rate_out, band, shift, divide
     (48_000, 48_000, (100.0, 20_000.0), 0.0, 1),

@@ -5,8 +5,9 @@
 # virtual environment as scripts/demo.sh does.
 #   examples/cpu_recipe.sh [WORKDIR]                       the docs/results.md run (2-core x86 CPU)
 #   EPISODES=8 STEPS=50 EVAL_EPISODES=2 examples/cpu_recipe.sh /tmp/r   a smoke run
-# Environment: EPISODES (100), STEPS (4000), SAVE_FREQ (1000), EVAL_EPISODES (40), N_FFT (512: the paper's
-# reference; 64: its short window), WORKERS (0: on 2 cores, data workers only compete with the model),
+# Environment: EPISODES (100), STEPS (4000), SAVE_FREQ (1000), BATCH (8), EVAL_EPISODES (40), N_FFT (512: the
+# paper's reference; 64: its short window), ROWS (64: the tactile image's frequency rows), TOP (48x64: the top
+# camera, HEIGHTxWIDTH), WORKERS (0: on 2 cores, data workers only compete with the model),
 # RESUME (false: true continues WORKDIR/train), EPISODE_S (12, seconds per demonstration), EPISODE_LENGTH
 # (360 eval steps), TRAIN_ARGS (more lerobot-train arguments; later ones win), EVAL_ARGS (more lerobot-eval
 # arguments, e.g. --policy.n_action_steps=1 --policy.temporal_ensemble_coeff=0.01), CONDITIONS ("tactile
@@ -27,13 +28,15 @@ cd "$ROOT"
 WORK="${1:-outputs/cpu_recipe}"
 EPISODES="${EPISODES:-100}" STEPS="${STEPS:-4000}" SAVE_FREQ="${SAVE_FREQ:-1000}"
 EVAL_EPISODES="${EVAL_EPISODES:-40}" N_FFT="${N_FFT:-512}" WORKERS="${WORKERS:-0}" RESUME="${RESUME:-false}"
+BATCH="${BATCH:-8}" ROWS="${ROWS:-64}" TOP="${TOP:-48x64}"
+TOP_HEIGHT="${TOP%x*}" TOP_WIDTH="${TOP#*x}"
 EPISODE_S="${EPISODE_S:-12}" EPISODE_LENGTH="${EPISODE_LENGTH:-360}" HANDOVER_S="${HANDOVER_S:-0.5}"
 read -r -a TRAIN_ARGS <<< "${TRAIN_ARGS:-}"
 read -r -a EVAL_ARGS <<< "${EVAL_ARGS:-}"
 read -r -a CONDITIONS <<< "${CONDITIONS:-tactile blank}"
 LOG_FREQ=$(( STEPS / 50 > 0 ? STEPS / 50 : 1 ))
 export HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}" HF_HOME="${HF_HOME:-$WORK/hf}"
-TACTILE="{height: 64, n_fft: $N_FFT}"
+TACTILE="{height: $ROWS, n_fft: $N_FFT}"
 mkdir -p "$WORK"
 stage() { echo "spectrobot: $(date +%T) $*" >&2; }
 # experiment tracking off: LeRobot 0.6 names it wandb, 0.7 trackio (on by default there)
@@ -44,7 +47,7 @@ print("--trackio.enable=false" if "trackio" in {f.name for f in d.fields(t.Train
 stage "dataset: $EPISODES episodes -> $WORK/dataset"
 [ -f "$WORK/dataset/meta/info.json" ] || \
   spectrobot-sim-dataset --root="$WORK/dataset" --episodes="$EPISODES" --episode_time_s="$EPISODE_S" --camera="$TACTILE" \
-    --box_spread=0 --top_height=48 --top_width=64 --progress=false
+    --box_spread=0 --top_height="$TOP_HEIGHT" --top_width="$TOP_WIDTH" --progress=false
 
 # 2. a reduced ACT
 ACT=(--policy.type=act --policy.device=cpu --policy.pretrained_backbone_weights=null --policy.push_to_hub=false
@@ -56,17 +59,17 @@ if [ "$RESUME" = true ]; then
   lerobot-train --config_path="$WORK/train/checkpoints/last/pretrained_model/train_config.json" --resume=true
 else
   lerobot-train --dataset.repo_id=local/shake_sort --dataset.root="$WORK/dataset" "${ACT[@]}" \
-    --steps="$STEPS" --batch_size=8 --num_workers="$WORKERS" --log_freq="$LOG_FREQ" --save_freq="$SAVE_FREQ" \
+    --steps="$STEPS" --batch_size="$BATCH" --num_workers="$WORKERS" --log_freq="$LOG_FREQ" --save_freq="$SAVE_FREQ" \
     "$TRACKING_OFF" --output_dir="$WORK/train" "${TRAIN_ARGS[@]}"
 fi
 POLICY="$WORK/train/checkpoints/last/pretrained_model"
 
 # 3. evaluate held-out episodes: the tactile image as trained, then blanked (the paper's ablation, same policy)
-ENV=(--env.type=spectrobot_shake_sort --env.top_height=48 --env.top_width=64 --env.box_spread=0
+ENV=(--env.type=spectrobot_shake_sort --env.top_height="$TOP_HEIGHT" --env.top_width="$TOP_WIDTH" --env.box_spread=0
      --env.episode_length="$EPISODE_LENGTH")
 for CONDITION in "${CONDITIONS[@]}"; do
   SETTINGS="$TACTILE" EXTRA=()
-  [[ "$CONDITION" == blank* ]] && SETTINGS="{height: 64, n_fft: $N_FFT, blank: true}"
+  [[ "$CONDITION" == blank* ]] && SETTINGS="{height: $ROWS, n_fft: $N_FFT, blank: true}"
   [[ "$CONDITION" == *_handover ]] && EXTRA=(--env.handover_s="$HANDOVER_S")
   stage "eval $CONDITION: $EVAL_EPISODES held-out episodes -> $WORK/eval/$CONDITION"
   lerobot-eval --policy.path="$POLICY" --policy.device=cpu "${ENV[@]}" --env.tactile="$SETTINGS" "${EXTRA[@]}" \

@@ -1,7 +1,7 @@
 """Open loop: does a trained policy's planned carry depend on the box's content, and only through touch?
 
-For each dataset episode, the observation `--before` frames before the expert's carry starts (12: where
-the recipe's policy, executing 100-action chunks, replans in the hold) goes through the policy as
+For each dataset episode, the observation `--before` frames before the expert's carry starts (12: in the
+hold, 0.4 s before the carry; the recipe's policy replans every 10 frames) goes through the policy as
 lerobot-eval runs it (`analysis.predictor`). Printed per true content, with the tactile image as recorded
 and blanked (all pixels 0, the `blank` camera's image): the planned pan at the end of the carry, in degrees
 (the bins lie at pan -80, -50, +50, +80 deg), and the bin nearest to it (none when the pan stays nearer

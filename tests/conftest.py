@@ -1,14 +1,20 @@
-"""Hermetic test environment: no hub access, HF caches in a temporary folder. And the one trained policy
-of the session (`recipe`): examples/cpu_recipe.sh shortened, which the learning guard checks and the
-saliency tests analyse, so that the suite trains it once."""
+"""Hermetic test environment: no hub access, HF caches in a temporary folder. The session's lane: its long
+runs (`recipe`: examples/cpu_recipe.sh shortened, whose trained policy the learning guard checks and the
+saliency tests analyse; `stock_loop`: examples/sim_workflow.sh, the four stock LeRobot scripts; and the
+LANE_JOBS of test modules), each once, as processes of their own, started when the first test begins and
+run one after the other on the second core while the tests that need none of them run; the tests that
+read them run last."""
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import subprocess
 import sys
 import tempfile
-from dataclasses import dataclass
+import threading
+from dataclasses import dataclass, field
 from pathlib import Path
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
@@ -27,12 +33,188 @@ def no_leaked_sources():
     assert open_sources() == before, "a test left a source connection open"
 
 
-RECIPE = Path(__file__).parents[1] / "examples" / "cpu_recipe.sh"
 TINY_ACT = ("--policy.dim_model=64 --policy.dim_feedforward=128 --policy.n_encoder_layers=1 "
             "--policy.n_decoder_layers=1 --policy.n_vae_encoder_layers=1 --policy.chunk_size=10 "
             "--policy.n_action_steps=10 --policy.optimizer_lr=1e-3 --policy.optimizer_lr_backbone=1e-3 --log_freq=10 "
             # the recipe trains without the VAE; the guard keeps it, so its loss (L1 + KL) halves in 150 steps
             "--policy.use_vae=true")
+
+
+EXAMPLES = Path(__file__).parents[1] / "examples"
+BIN = Path(sys.executable).parent
+
+
+@dataclass
+class Job:
+    """A command whose outputs tests read, run in the session's lane: a process group of its own, its stdout
+    and stderr in files beside `work`; `returncode` None until it ended (or if it never started)."""
+
+    name: str
+    argv: list[str]
+    env: dict[str, str]
+    work: Path  # a folder of its own (the command may write there)
+    timeout: float  # seconds it may run; then its group is killed
+    process: subprocess.Popen | None = None
+    returncode: int | None = None
+    done: threading.Event = field(default_factory=threading.Event)
+
+    @property
+    def stdout_path(self) -> Path:
+        return self.work.parent / f"{self.work.name}.stdout"
+
+    @property
+    def stderr_path(self) -> Path:
+        return self.work.parent / f"{self.work.name}.stderr"
+
+    def start(self) -> None:
+        with self.stdout_path.open("w") as out, self.stderr_path.open("w") as err:
+            self.process = subprocess.Popen(self.argv, env=self.env, stdout=out, stderr=err,
+                                            stdin=subprocess.DEVNULL, start_new_session=True)
+
+    def wait(self) -> None:
+        try:
+            self.returncode = self.process.wait(self.timeout)
+        except subprocess.TimeoutExpired:
+            self.stop()
+            self.returncode = self.process.returncode
+
+    def stop(self) -> None:
+        """Kill the whole group (the command and the tools it started) and reap it."""
+        if self.process is not None and self.process.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.process.pid, signal.SIGKILL)
+            self.process.wait()
+
+    def result(self) -> subprocess.CompletedProcess:
+        """Wait for the run to end (the lane ends each within its timeout): its status, stdout and stderr."""
+        self.done.wait()
+        text = [p.read_text(errors="replace") if p.exists() else "" for p in (self.stdout_path, self.stderr_path)]
+        return subprocess.CompletedProcess(self.argv, self.returncode, *text)
+
+    def output(self) -> str:
+        """Its stdout and stderr, after it succeeded (otherwise the test fails with their tails)."""
+        done = self.result()
+        assert done.returncode == 0, f"{self.name} failed ({done.returncode}):\n{done.stdout[-3000:]}\n" \
+                                     f"{done.stderr[-6000:]}"
+        return done.stdout + done.stderr
+
+
+def lane_env(work: Path | None = None, **extra: str) -> dict[str, str]:
+    """The environment of a lane job: this one's, the venv first on PATH, offline (HF caches in `work`), and
+    one thread for torch and BLAS: the lane takes one core, the tests keep the other."""
+    env = {**os.environ, "PATH": f"{BIN}{os.pathsep}{os.environ['PATH']}", "HF_HUB_OFFLINE": "1",
+           "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", **extra}
+    if work is not None:
+        env["HF_HOME"] = str(work / "hf")
+    return env
+
+
+def recipe_job(factory: pytest.TempPathFactory) -> Job:
+    work = factory.mktemp("cpu_recipe")
+    env = lane_env(work, EPISODES="4", EPISODE_S="4", STEPS="150", SAVE_FREQ="150", EVAL_EPISODES="3",
+                   EPISODE_LENGTH="30", WORKERS="0", TRAIN_ARGS=TINY_ACT)
+    return Job("examples/cpu_recipe.sh", ["bash", str(EXAMPLES / "cpu_recipe.sh"), str(work)], env, work, 840)
+
+
+def stock_loop_job(factory: pytest.TempPathFactory) -> Job:
+    work = factory.mktemp("stock_loop")
+    env = lane_env(work, EPISODES="2", STEPS="3", BATCH="2", CHUNK="10", ROLLOUT_EPISODES="1", ROLLOUT_S="2",
+                   EVAL_EPISODES="1", EVAL_STEPS="20")
+    return Job("examples/sim_workflow.sh", ["bash", str(EXAMPLES / "sim_workflow.sh"), str(work)], env, work, 600)
+
+
+# The lane: the long runs of the session, each once, as processes of their own, one after the other in a
+# thread started before the first test (one core), while the tests that need none of them run; the tests
+# that read them run last, in the lane's order. Two kinds:
+# - a fixture of this file (a test that asks for it waits for its job): the jobs below;
+# - a test module's own: `LANE_JOBS = {name: make}` in the module, make(work) -> {"argv": [...], "env": {...}
+#   (default: lane_env(work)), "timeout": s (default 300)} with `work` a folder of the job's own, run when a
+#   selected test of the module asks for the `lane` fixture; such a test reads it as `lane[name].result()`.
+FIXTURE_JOBS = {"recipe": recipe_job, "stock_loop": stock_loop_job}
+
+
+def _module_jobs(items: list[pytest.Item]) -> dict[str, tuple[object, str]]:
+    """The LANE_JOBS of the modules whose selected tests read the lane: name -> (module, name), in test order."""
+    found: dict[str, tuple[object, str]] = {}
+    for item in items:
+        if "lane" not in getattr(item, "fixturenames", ()):
+            continue
+        module = getattr(item, "module", None)
+        for name in getattr(module, "LANE_JOBS", {}):
+            owner = found.setdefault(name, (module, name))[0]
+            assert owner is module, f"lane job {name!r} is declared by two modules"
+    return found
+
+
+def _lane_order(items: list[pytest.Item]) -> list[str]:
+    needed = {f for item in items for f in getattr(item, "fixturenames", ()) if f in FIXTURE_JOBS}
+    return [*_module_jobs(items), *(name for name in FIXTURE_JOBS if name in needed)]
+
+
+def _waits_for(item: pytest.Item, order: list[str]) -> int:
+    """1 + the lane position of the last job `item` reads (0: none)."""
+    names = [n for n in getattr(item, "fixturenames", ()) if n in FIXTURE_JOBS]
+    if "lane" in getattr(item, "fixturenames", ()):
+        names += list(getattr(getattr(item, "module", None), "LANE_JOBS", {}))
+    return max((order.index(n) + 1 for n in names if n in order), default=0)
+
+
+@pytest.hookimpl(tryfirst=True)  # before `-m` selects
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        if "recipe" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.slow)  # it needs the session's training
+
+
+@pytest.hookimpl(trylast=True)  # after `-m` and `-k` selected: the lane's order is the selected tests'
+def pytest_collection_finish(session: pytest.Session) -> None:
+    order = _lane_order(session.items)
+    session.items.sort(key=lambda item: _waits_for(item, order))  # stable: otherwise the collection's order
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _lane(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory):
+    """Start, before the first test, the jobs the selected tests read, one after the other in one thread;
+    after the last test, stop whatever still runs (a session cut short). Yields name -> Job."""
+    items = request.session.items
+    declared = _module_jobs(items)
+    jobs: dict[str, Job] = {}
+    for name in _lane_order(items):
+        if name in FIXTURE_JOBS:
+            jobs[name] = FIXTURE_JOBS[name](tmp_path_factory)
+            continue
+        work = tmp_path_factory.mktemp(name.replace("/", "_"))
+        spec = declared[name][0].LANE_JOBS[name](work)
+        jobs[name] = Job(name, spec["argv"], spec.get("env") or lane_env(work), work, spec.get("timeout", 300))
+    lock, stopping = threading.Lock(), threading.Event()
+
+    def run_all() -> None:
+        try:
+            for job in jobs.values():
+                with lock:  # no job starts once the session stops the lane
+                    if stopping.is_set():
+                        return
+                    job.start()
+                job.wait()
+                job.done.set()
+        finally:
+            for job in jobs.values():
+                job.done.set()  # one that never started (or could not) has returncode None
+
+    thread = threading.Thread(target=run_all, name="spectrobot-lane", daemon=True)
+    thread.start()
+    yield jobs
+    with lock:
+        stopping.set()
+    for job in jobs.values():
+        job.stop()
+    thread.join(60)
+
+
+@pytest.fixture(scope="session")
+def lane(_lane: dict[str, Job]) -> dict[str, Job]:
+    """The lane's jobs by name (a test that asks for it runs after the tests that do not)."""
+    return _lane
 
 
 @dataclass(frozen=True)
@@ -54,20 +236,16 @@ class Recipe:
     camera = "{height: 64, n_fft: 512}"  # the recipe's tactile settings (datasets do not store them)
 
 
-@pytest.hookimpl(tryfirst=True)  # before `-m` selects
-def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    for item in items:
-        if "recipe" in getattr(item, "fixturenames", ()):
-            item.add_marker(pytest.mark.slow)  # it needs the session's training
+@pytest.fixture(scope="session")
+def recipe(lane: dict[str, Job]) -> Recipe:
+    job = lane["recipe"]
+    return Recipe(job.work, job.output())
 
 
 @pytest.fixture(scope="session")
-def recipe(tmp_path_factory: pytest.TempPathFactory) -> Recipe:
-    work = tmp_path_factory.mktemp("cpu_recipe")
-    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
-           "HF_HUB_OFFLINE": "1", "HF_HOME": str(work / "hf"), "EPISODES": "4", "EPISODE_S": "4",
-           "STEPS": "150", "SAVE_FREQ": "150", "EVAL_EPISODES": "3", "EPISODE_LENGTH": "30", "WORKERS": "0",
-           "TRAIN_ARGS": TINY_ACT}
-    out = subprocess.run(["bash", str(RECIPE), str(work)], env=env, capture_output=True, text=True, timeout=840)
-    assert out.returncode == 0, f"cpu_recipe.sh failed:\n{out.stdout[-3000:]}\n{out.stderr[-6000:]}"
-    return Recipe(work, out.stdout + out.stderr)
+def stock_loop(lane: dict[str, Job]) -> Path:
+    """The folder of a finished examples/sim_workflow.sh run: 2 recorded episodes, ACT trained 3 steps, 1
+    rollout and 1 eval episode."""
+    job = lane["stock_loop"]
+    job.output()
+    return job.work

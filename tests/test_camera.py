@@ -195,11 +195,14 @@ def test_a_failing_tick_does_not_stop_the_other_cameras_frames():
     def broken() -> None:
         raise RuntimeError("a bug in one camera")
 
+    def good() -> None:
+        calls.append(1)
+
     frame_clock.join(50.0, broken)
-    frame_clock.join(50.0, lambda: calls.append(1))
+    frame_clock.join(50.0, good)
     time.sleep(0.3)
-    for tick in list(frame_clock._clocks[50.0]._members):
-        frame_clock.leave(50.0, tick)
+    frame_clock.leave(50.0, broken)
+    frame_clock.leave(50.0, good)
     assert len(calls) >= 10 and clock_threads() == []
 
 

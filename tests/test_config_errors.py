@@ -4,9 +4,9 @@ where a number belongs is refused through draccus too, not turned into 1."""
 
 from __future__ import annotations
 
-import subprocess
 import sys
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import draccus
@@ -144,16 +144,27 @@ def test_the_sim_env_camera_is_one_line_in_lerobot_eval(monkeypatch, capsys):
                    "error: Couldn't instantiate class ShakeSortEnvConfig using the given arguments."]
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize(("script", "args", "first"), [
+INSTALLED = [  # (script, args, the first line it prints)
     ("lerobot-record", [*RECORD[1:], "--robot.cameras={tactile: {type: spectrobot, n_ftt: 512}}"],
      "spectrobot: invalid camera 'tactile': n_ftt is not a camera setting; did you mean n_fft?"),
     ("lerobot-eval", ["--env.type=spectrobot_shake_sort", "--env.tactile={width: true}", "--policy.path=/nonexistent"],
      "spectrobot: invalid camera: width=True is invalid: it must be a whole number, not true/false"),
-])
-def test_the_installed_scripts_print_no_traceback(script, args, first):
-    done = subprocess.run([str(BIN / script), *args], capture_output=True, text=True, timeout=180,
-                          env={"HF_HUB_OFFLINE": "1", "PATH": str(BIN)})
+]
+
+
+def _installed(script: str, args: list[str], work: Path) -> dict:
+    return {"argv": [str(BIN / script), *args], "env": {"HF_HUB_OFFLINE": "1", "PATH": str(BIN)}, "timeout": 180}
+
+
+# each installed script as a process of its own, run in the session's lane (tests/conftest.py)
+LANE_JOBS = {f"refused_{script}": partial(_installed, script, args) for script, args, _ in INSTALLED}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("script", "args", "first"), INSTALLED, ids=[i[0] for i in INSTALLED])
+def test_the_installed_scripts_print_no_traceback(lane, script, args, first):
+    done = lane[f"refused_{script}"].result()
+    assert done.args == [str(BIN / script), *args]
     err = [line for line in done.stderr.splitlines() if "third-party plugin" not in line]
     assert done.returncode == 1 and err[0] == first and len(err) <= 2 and "Traceback" not in done.stderr, done.stderr
 

@@ -4,7 +4,10 @@ Each fenced block is preceded by a marker: `<!-- test: run -->` (run as written;
 shortened by arguments appended to each call, through shell functions, never by rewriting the command),
 `<!-- test: parse -->` (every command parsed by its tool's own parser, connecting nothing: the commands that
 need hardware) or `<!-- test: skip: why -->`. Python blocks are compiled, YAML blocks loaded and every camera
-mapping in them decoded into the typed config, whatever their marker.
+mapping in them decoded into the typed config, whatever their marker. A run block of plain commands (words
+only: no expansion, pipe or redirection) runs command by command, the console scripts of IN_PROCESS through
+their entry point in this process with the same argv, the others (spectrobot-find) as processes; any other
+block runs in bash.
 """
 
 from __future__ import annotations
@@ -169,19 +172,85 @@ def _wrappers() -> str:
 # slow: the blocks that run stock LeRobot scripts or generate a simulated dataset
 SLOW_TOOLS = ("lerobot-", "spectrobot-sim-dataset")
 
+# The console scripts a run block calls in this process, through their entry point (module, whether it reads
+# sys.argv): a process of its own would import torch and LeRobot again (about 8 CPU seconds) for the same
+# work. Each of them runs as an installed script in its own tests too (tests/cli, tests/e2e, the `recipe`).
+# spectrobot-find is not here: it probes the machine's devices (openDAQ discovery, PortAudio, serial ports),
+# which a test process should not hold; like any other command it runs as a process.
+IN_PROCESS = {
+    "spectrobot-view": ("spectrobot_lerobot.cli.view", False),
+    "spectrobot-calibrate": ("spectrobot_lerobot.cli.calibrate", False),
+    "spectrobot-render": ("spectrobot_lerobot.cli.render", False),
+    "spectrobot-report": ("spectrobot_lerobot.cli.report", False),
+    "spectrobot-sim-dataset": ("spectrobot_lerobot.cli.sim_dataset", False),
+    "lerobot-record": ("lerobot.scripts.lerobot_record", True),
+    "lerobot-train": ("lerobot.scripts.lerobot_train", True),
+    "lerobot-rollout": ("lerobot.scripts.lerobot_rollout", True),
+    "lerobot-eval": ("lerobot.scripts.lerobot_eval", True),
+}
+
+
+def simple(line: str) -> bool:
+    """A command line that is only words: no expansion, glob, redirection, pipe or list outside quotes, so
+    shlex splits it into exactly the argv bash would give."""
+    quote, previous = None, " "
+    for ch in line:
+        if quote is None and ch == "#" and previous.isspace():
+            return True  # a comment to the end of the line
+        previous = ch
+        if quote == "'":
+            quote = None if ch == "'" else quote
+        elif ch in "$`\\":
+            return False
+        elif quote == '"':
+            quote = None if ch == '"' else quote
+        elif ch in "'\"":
+            quote = ch
+        elif ch in "|&;<>()*?[~{}#":
+            return False
+    return quote is None
+
+
+def _run_argv(argv: list[str], env: dict[str, str], cwd: Path) -> str:
+    """Run one command of a run block, shortened as SHORTEN says; returns what went wrong ('' if nothing)."""
+    tool, args = argv[0], [*argv[1:], *shlex.split(SHORTEN.get(argv[0], ""))]
+    if tool in IN_PROCESS:
+        from cli.conftest import run_in_process
+
+        module, reads_argv = IN_PROCESS[tool]
+        main = importlib.import_module(module).main
+        done = run_in_process(main, *args, argv0=tool if reads_argv else None)
+    elif tool == "python" and args[:1] == ["-c"] and len(args) == 2:
+        exec(compile(args[1], f"<{tool} -c>", "exec"), {"__name__": "__main__"})  # noqa: S102 (the doc's code)
+        return ""
+    else:
+        done = subprocess.run([tool, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=840)
+    if done.returncode == 0:
+        return ""
+    return f"{shlex.join(argv)} failed ({done.returncode}):\n{done.stdout[-4000:]}\n{done.stderr[-6000:]}"
+
 
 @pytest.mark.timeout(900)
 @pytest.mark.parametrize("block", [pytest.param(b, marks=[pytest.mark.slow] * any(t in b.text for t in SLOW_TOOLS))
                                    for b in RUN], ids=lambda b: b.id)
-def test_run_blocks_run_as_written(block: Block, tmp_path: Path):
-    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
-           "MPLBACKEND": "Agg"}
-    env.pop("DISPLAY", None)  # spectrobot-view writes its file instead of opening a window
-    if block.lang == "python":
-        argv = [sys.executable, "-c", block.text]
-    else:
-        argv = ["bash", "-c", "set -euo pipefail\n" + _wrappers() + block.text]
+def test_run_blocks_run_as_written(block: Block, tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    monkeypatch.setenv("PATH", f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.delenv("DISPLAY", raising=False)  # spectrobot-view writes its file instead of opening a window
+    monkeypatch.chdir(tmp_path)
     (tmp_path / "configs").symlink_to(ROOT / "configs")  # the commands name the shipped configs
+    env = dict(os.environ)
+    lines = [line for line in block.text.replace("\\\n", " ").splitlines() if line.strip()]
+    if block.lang == "bash" and all(simple(line) for line in lines):
+        # word-only commands: each one's argv, the tools in this process (IN_PROCESS), the others as processes
+        for argv in commands(block.text):
+            failure = _run_argv(argv, env, tmp_path)
+            assert not failure, f"{block.file}:{block.line}: {failure}"
+        return
+    if block.lang == "python":  # in this process too, in the block's folder
+        exec(compile(block.text, f"{block.file}:{block.line}", "exec"), {"__name__": "__main__"})  # noqa: S102
+        return
+    argv = ["bash", "-c", "set -euo pipefail\n" + _wrappers() + block.text]
     done = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=840)
     assert done.returncode == 0, (
         f"{block.file}:{block.line} failed ({done.returncode}):\n{done.stdout[-4000:]}\n{done.stderr[-6000:]}")

@@ -1,37 +1,41 @@
 """spectrobot-lerobot: high-bandwidth tactile sensors as LeRobot cameras.
 
-Importing this package registers the camera type `spectrobot` with LeRobot (`--robot.cameras=
-"{tactile: {type: spectrobot}}"`), and the simulated shake-sort robot, teleoperator and env (sim/).
-LeRobot imports it through the `lerobot_camera_spectrobot` shim.
+LeRobot imports this package through the `lerobot_camera_spectrobot` shim, which registers the camera type
+`spectrobot` with LeRobot (`--robot.cameras="{tactile: {type: spectrobot}}"`) and the simulated shake-sort
+robot, teleoperator and env (sim/). The public names below load on first use (and with them that
+registration), so that `spectrobot_lerobot.dsp`, the pure numerics, imports without LeRobot.
 """
 
+import importlib as _importlib
 import os as _os
+from typing import Any as _Any
 
-from . import sim  # registers the simulated robot, teleoperator, env and source
-from .camera import FrameInfo, SpectrobotCamera
-from .config import SpectrobotCameraConfig
-from .dsp import SpectrogramSettings, StreamingSpectrogram, render_spectrogram, spectrogram_psd
-from .episodes import CONTENT_CLASSES, EpisodeLabel, read_episodes, write_episode
-from .sensors import SENSORS, SensorPreset, sensor_preset
+from .version import __version__ as __version__
 
-__all__ = [
-    "CONTENT_CLASSES",
-    "SENSORS",
-    "EpisodeLabel",
-    "FrameInfo",
-    "SensorPreset",
-    "SpectrobotCamera",
-    "SpectrobotCameraConfig",
-    "SpectrogramSettings",
-    "StreamingSpectrogram",
-    "read_episodes",
-    "render_spectrogram",
-    "sensor_preset",
-    "sim",
-    "spectrogram_psd",
-    "write_episode",
-]
-__version__ = "0.1.0"
+# public name -> the module that defines it; the first one used loads them all, as a plain import did
+_PUBLIC = {
+    "CONTENT_CLASSES": "episodes", "EpisodeLabel": "episodes", "read_episodes": "episodes",
+    "write_episode": "episodes", "FrameInfo": "camera", "SpectrobotCamera": "camera",
+    "SpectrobotCameraConfig": "config", "SpectrogramSettings": "dsp", "StreamingSpectrogram": "dsp",
+    "render_spectrogram": "dsp", "spectrogram_psd": "dsp", "SENSORS": "sensors", "SensorPreset": "sensors",
+    "sensor_preset": "sensors", "sim": "sim",
+}
+__all__ = sorted(_PUBLIC)
+
+
+def __getattr__(name: str) -> _Any:
+    if name not in _PUBLIC:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    for module in dict.fromkeys(_PUBLIC.values()):  # registers the camera, the sim robot/teleop and sources
+        _importlib.import_module(f".{module}", __name__)
+    for public, module in _PUBLIC.items():
+        globals()[public] = _importlib.import_module(f".{module}", __name__) if public == module else \
+            getattr(_importlib.import_module(f".{module}", __name__), public)
+    return globals()[name]
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_PUBLIC])
 
 
 def _quiet_ffmpeg() -> None:

@@ -14,16 +14,19 @@ import logging
 import os
 import threading
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from lerobot.cameras.camera import Camera
+from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
 from . import frame_clock
 from .config import SpectrobotCameraConfig
-from .errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
+from .errors import DeviceNotConnectedError, SourceSdkMissingError
 from .frames import FrameMaker
+from .listen import Listener
 from .sidecar import RawChannel, RawRecorder
 from .sources.base import (
     Source,
@@ -70,7 +73,25 @@ def stale_cause(since_tick_ms: float, fps: float) -> str:
 
 
 class SpectrobotCamera(Camera):
-    """A tactile sensor seen as a camera whose image is the spectrogram of its last few seconds."""
+    """A tactile sensor seen as a camera whose image is the spectrogram of its last few seconds.
+
+    Example:
+        ```python
+        from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig
+        from spectrobot_lerobot.sources import TeensySourceConfig
+
+        config = SpectrobotCameraConfig(sensor="iepe_dragonfly", source=TeensySourceConfig(port="/dev/ttyACM2"))
+        camera = SpectrobotCamera(config)
+        camera.connect()  # returns once the first frame shows a full image history
+
+        image = camera.read()  # (224, 224, 3) uint8: the next frame made after this call
+        image = camera.async_read()  # the newest frame not yet returned, waiting up to 200 ms for one
+        image = camera.read_latest()  # the newest frame now; TimeoutError if older than max_age_ms
+        print(camera.frame_info)  # its newest sample's index and device time, lost samples so far
+
+        camera.disconnect()
+        ```
+    """
 
     def __init__(self, config: SpectrobotCameraConfig) -> None:
         super().__init__(config)
@@ -83,7 +104,7 @@ class SpectrobotCamera(Camera):
         self._source: Source | None = None
         self._subs: list[Subscription] = []
         self._raw: RawRecorder | None = None
-        self._listener: Any = None  # cli.listen.Listener while `listen` plays the source
+        self._listener: Listener | None = None  # while `listen` plays the source
         self._connected = False
         self._fps = float(config.fps)
         self._cond = threading.Condition()
@@ -108,13 +129,12 @@ class SpectrobotCamera(Camera):
     def is_connected(self) -> bool:
         return self._connected
 
+    @check_if_already_connected
     def connect(self, warmup: bool = True) -> None:
         """Open the source (shared per device) and return once the first frame is ready. With `warmup`
         (LeRobot's default) that first frame already shows a full image history, like every later one:
         sources that can supply their recent past do so at once; for the others connect() waits for it
         (about one image span, logged), then `warmup_s` more."""
-        if self.is_connected:
-            raise DeviceAlreadyConnectedError(f"{self} is already connected")
         history = self.spectrogram.history * self.config.decimate if warmup else 0
         source = acquire_source(self.spec, self._source_cls)
         subs: list[Subscription] = []
@@ -136,7 +156,7 @@ class SpectrobotCamera(Camera):
             self._frames = 0
             self._last_tick = time.perf_counter()
             self._connected = True
-            frame_clock.join(self._fps, self._tick)
+            frame_clock.join(self._fps, self._tick, self._tick_failed)
             joined = True
             # the first tick also turns a backfilled history into columns: allow for it (1 s per million samples)
             first_frame_s = FIRST_FRAME_TIMEOUT_S + 2.0 / self._fps + history * len(subs) / 1e6
@@ -145,10 +165,10 @@ class SpectrobotCamera(Camera):
                 self._wait_for_history()
                 if self.config.warmup_s:
                     time.sleep(self.config.warmup_s)
+            log.info("%s connected.", self)
             if self.config.listen is not None:  # on the camera's shared connection: no second one
-                from .cli.listen import Listener
-
-                self._listener = Listener(self.config.listen_config())
+                listen = self.config.listen
+                self._listener = Listener(listen, self.config.source, self.channel, self.config.listen_band(listen))
                 self._listener.start()
         except BaseException:
             self._listener = None
@@ -189,9 +209,8 @@ class SpectrobotCamera(Camera):
                                        f"{s.sample_rate:g} S/s?")
                 self._cond.wait(remaining)
 
+    @check_if_not_connected
     def disconnect(self) -> None:
-        if not self.is_connected:
-            raise DeviceNotConnectedError(f"{self} is not connected")
         if self._listener is not None:
             self._listener.stop()
             self._listener = None
@@ -206,6 +225,7 @@ class SpectrobotCamera(Camera):
         if self._raw is not None:
             self._raw.close()
         self._source, self._subs, self._raw = None, [], None
+        log.info("%s disconnected.", self)
 
     # ---- the worker ---------------------------------------------------------------------------
     def _tick(self) -> None:
@@ -232,6 +252,12 @@ class SpectrobotCamera(Camera):
         newest = next(blocks[-1] for blocks in arrived if blocks)
         self._publish(self._frames, newest)
 
+    def _tick_failed(self, exc: Exception) -> None:
+        """A tick raised (a bug, logged once by the clock): the readers get it, as they get a source's fault."""
+        with self._cond:
+            self._error = exc
+            self._cond.notify_all()
+
     def _publish(self, number: int, newest: Any) -> None:
         maker = self._maker
         assert maker is not None
@@ -255,10 +281,6 @@ class SpectrobotCamera(Camera):
             self._raw.frame(number, newest_indices, info.device_time, time.monotonic(), info.lost_samples)
 
     # ---- reading ------------------------------------------------------------------------------
-    def _require_connected(self) -> None:
-        if not self.is_connected:
-            raise DeviceNotConnectedError(f"{self} is not connected. Call connect() first.")
-
     def _wait_for_frame(self, after: int, timeout_s: float, record: bool = True, call: str = "read") -> np.ndarray:
         """The newest frame numbered above `after`, waiting up to `timeout_s`. A fault the source reports
         wins over an older frame not yet returned: a frame from before an outage is not news."""
@@ -284,22 +306,22 @@ class SpectrobotCamera(Camera):
                 self._raw.delivered(self._info.frame, call)
             return self._frame
 
+    @check_if_not_connected
     def read(self) -> np.ndarray:
         """The next frame made after this call (blocks up to 10 frame periods, at least 1 s)."""
-        self._require_connected()
         with self._cond:
             current = self._info.frame if self._info else 0
         return self._wait_for_frame(current, max(1.0, 10.0 / self._fps))
 
+    @check_if_not_connected
     def async_read(self, timeout_ms: float = 200) -> np.ndarray:
         """The newest frame not yet returned by read/async_read, waiting up to `timeout_ms` for one."""
-        self._require_connected()
         return self._wait_for_frame(self._consumed, timeout_ms / 1e3, call="async_read")
 
+    @check_if_not_connected
     def read_latest(self, max_age_ms: int = 500) -> np.ndarray:
         """The newest frame, without waiting. Raises the source's error if it reported one, or
         TimeoutError if the newest frame is older than `max_age_ms` (a silent device)."""
-        self._require_connected()
         with self._cond:
             frame, info, error = self._frame, self._info, self._error
         if error is not None:
@@ -330,13 +352,22 @@ class SpectrobotCamera(Camera):
     # ---- discovery ----------------------------------------------------------------------------
     @staticmethod
     def find_cameras() -> list[dict[str, Any]]:
-        """Every source each backend can reach now; a backend whose SDK is missing is skipped."""
+        """Every source each backend can reach now, as cameras (`found_camera`); a backend whose SDK is
+        missing is skipped."""
         found: list[dict[str, Any]] = []
         for kind, config_cls in source_types().items():
             try:
-                found += config_cls.source_class().find()
-            except ImportError as exc:
+                found += [found_camera(kind, entry) for entry in config_cls.source_class().find()]
+            except SourceSdkMissingError as exc:
                 log.info("spectrobot source %r unavailable: %s", kind, exc)
-            except Exception as exc:
-                log.warning("spectrobot source %r: discovery failed: %s", kind, exc)
+            except Exception as exc:  # one backend's failure must not hide the others
+                log.warning("spectrobot source %r: discovery failed: %s: %s", kind, type(exc).__name__, exc)
         return found
+
+
+def found_camera(kind: str, entry: Mapping[str, Any]) -> dict[str, Any]:
+    """A device a backend's `find()` reached, as a camera: `type` spectrobot, `source` the backend's name, the
+    backend's own fields, and `config`, the camera mapping ready for `--robot.cameras`."""
+    fields = {key: value for key, value in entry.items() if key != "settings"}
+    return {"type": "spectrobot", "source": kind, **fields,
+            "config": {"type": "spectrobot", "source": dict(entry["settings"])}}

@@ -31,9 +31,10 @@ from lerobot.cameras.configs import CameraConfig
 
 from .checks import bool_problem, number_problem, text_problem
 from .dsp.spectrogram import SpectrogramSettings, settings_problems
+from .listen import ListenSettings
 from .sensors import sensor_preset
 from .sources import SimulatedSourceConfig, SourceConfig
-from .sources.base import source_types
+from .sources.base import source_names, source_types
 
 SPECTROGRAM_FIELDS = ("n_fft", "f_min", "f_max", "db_min", "db_max", "window", "tukey_alpha", "width", "height")
 DEFAULT_DB_WINDOW = (-110.0, -40.0)
@@ -76,7 +77,7 @@ class SpectrobotCameraConfig(CameraConfig):
     blank_level: int = 0  # the blank image's grey level, 0..255
     # play the source to an audio output while the camera streams (spectrobot-listen's settings, e.g.
     # {output: default, gain_db: 20}): the teleoperator hears the sensor inside lerobot-record itself
-    listen: dict[str, Any] | None = None
+    listen: ListenSettings | None = None
 
     def __post_init__(self) -> None:
         problems: list[str] = []
@@ -99,8 +100,10 @@ class SpectrobotCameraConfig(CameraConfig):
         problems += self._sensor_problems()
         if not problems:
             problems += settings_problems(self._spectrogram_values())
-        if not problems:
-            problems += self._listen_problems()
+        if self.listen is not None and not isinstance(self.listen, ListenSettings):
+            problems.append(_listen_type_problem(self.listen))
+        elif not problems and self.listen is not None and (listen := self.listen_problems(self.listen)):
+            problems.append("listen: " + "; ".join(listen))
         if problems:
             raise ValueError(ERROR_PREFIX + "; ".join(problems))
 
@@ -115,30 +118,13 @@ class SpectrobotCameraConfig(CameraConfig):
         decimate = self.decimate if isinstance(self.decimate, int) and self.decimate >= 1 else 1
         return float(self.source.sample_rate) / decimate
 
-    def listen_config(self) -> Any:
-        """The `listen` settings as a `ListenConfig` for this camera (None when not listening)."""
-        if self.listen is None:
-            return None
-        from .cli.listen import ListenConfig  # the audio chain is needed only by cameras that play
+    def listen_band(self, settings: ListenSettings) -> tuple[float, float]:
+        """The band (Hz) that `settings` play from this camera: by default the camera's own."""
+        return settings.band_for(float(self.f_min), self.spectrogram_settings().band_max)
 
-        return ListenConfig(camera=self, **self.listen)
-
-    def _listen_problems(self) -> list[str]:
-        if self.listen is None:
-            return []
-        from .cli.listen import LISTEN_FIELDS
-
-        if not isinstance(self.listen, Mapping):
-            return [f"listen={self.listen!r} is invalid: give a mapping of {', '.join(LISTEN_FIELDS)}, e.g. "
-                    "{output: default, gain_db: 20}"]
-        unknown = sorted(set(map(str, self.listen)) - set(LISTEN_FIELDS))
-        if unknown:
-            return [f"listen: {', '.join(unknown)} unknown; allowed: {', '.join(LISTEN_FIELDS)}"]
-        try:
-            self.listen_config()
-        except (ValueError, TypeError) as exc:
-            return [f"listen: {str(exc).removeprefix('Invalid listen settings: ')}"]
-        return []
+    def listen_problems(self, settings: ListenSettings) -> list[str]:
+        """What is wrong with playing this camera's source with `settings` (its band against the rates)."""
+        return settings.camera_problems(self.sample_rate, float(self.f_min), self.spectrogram_settings().band_max)
 
     @property
     def channel_list(self) -> list[int | str]:
@@ -205,8 +191,9 @@ class SpectrobotCameraConfig(CameraConfig):
         return SpectrogramSettings(**self._spectrogram_values())
 
 
-def source_names() -> list[str]:
-    return list(SourceConfig.get_known_choices())  # type: ignore[attr-defined]
+def _listen_type_problem(value: Any) -> str:
+    return (f"listen={value!r} is invalid: give a mapping of {', '.join(ListenSettings.field_names())}, e.g. "
+            "{output: default, gain_db: 20}")
 
 
 ERROR_PREFIX = "Invalid spectrobot camera config: "
@@ -248,8 +235,9 @@ def config_error_message(exc: BaseException, prefix: Sequence[str] = (), raw: Ma
         if isinstance(chain, DecodingError):
             if (hint := _decoding_hint(chain, prefix, raw)) is not None:
                 return hint
+            # a union's failure (`listen: ListenSettings | None`) says why in the error under it
             if not (chain.message.startswith("Could not decode the value") and isinstance(chain.__cause__,
-                                                                                        DecodingError)):
+                                                                                        DecodingError | ParsingError)):
                 where = _dotted(chain.key_path, prefix)
                 return (f"{where}: " if where else "") + chain.message.splitlines()[0].replace('"<class ', "").strip()
         elif (text := str(chain)).startswith("Expected a dict for a choice class"):
@@ -281,6 +269,9 @@ def _nearest(name: str, names: Sequence[str]) -> str:
 def _decoding_hint(error: DecodingError, prefix: Sequence[str], raw: Mapping[str, Any] | None) -> str | None:
     """The message for an unknown setting or source type, with the nearest name and where a setting belongs."""
     types = source_types()
+    listen = raw.get("listen") if raw is not None else None
+    if list(error.key_path[len(prefix):]) == ["listen"] and not isinstance(listen, Mapping):
+        return _listen_type_problem(listen)
     if (m := re.match(r"Couldn't find a choice class for '(.*)' in .*SourceConfig", error.message)) is not None:
         return (f"source.type={m[1]!r} is unknown{_nearest(m[1], sorted(types)).split(' (')[0]}; types: "
                 f"{', '.join(sorted(types))}")
@@ -302,6 +293,8 @@ def _decoding_hint(error: DecodingError, prefix: Sequence[str], raw: Mapping[str
             else:
                 hints.append(f"{name} is not a camera setting{_nearest(name, camera_fields)}")
         return "; ".join(hints)
+    if m[2] == ListenSettings.__name__:
+        return f"listen: {', '.join(unknown)} unknown; allowed: {', '.join(ListenSettings.field_names())}"
     for type_name, cls in types.items():
         if cls.__name__ == m[2]:
             names = _field_names(cls)

@@ -10,12 +10,19 @@ __all__ = [
     "SourceConfigError",
     "SourceConnectionError",
     "SourceLostError",
+    "SourceSdkMissingError",
     "StreamFormatError",
 ]
 
 
 class SourceConnectionError(DeviceNotConnectedError):
     """A device could not be opened: wrong address, nothing answering, refused settings."""
+
+
+class SourceSdkMissingError(SourceConnectionError):
+    """A backend's optional SDK (or its native library) is missing: the message says what to install. The one
+    error for this on every backend, raised by `connect()` and by `find()` (which the finders report as
+    unavailable)."""
 
 
 class SourceLostError(DeviceNotConnectedError):

@@ -47,6 +47,7 @@ import draccus
 import numpy as np
 
 from .sources.base import SampleStorage
+from .version import __version__
 
 log = logging.getLogger(__name__)
 FLUSH_S = 0.5
@@ -92,8 +93,6 @@ class RawRecorder:
 
     def __init__(self, root: Path, camera: str, config: Any, channels: Sequence[RawChannel],
                  queue_s: float = QUEUE_S) -> None:
-        from . import __version__
-
         stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime()) + f".{time.time_ns() % 10**9:09d}"[:7]
         self.folder = Path(root) / f"{stamp}Z-{_safe(camera)}"
         self.folder.mkdir(parents=True, exist_ok=False)

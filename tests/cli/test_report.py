@@ -11,7 +11,7 @@ from scipy.stats import binomtest
 from spectrobot_lerobot.cli.report import main
 from spectrobot_lerobot.episodes import CONTENT_CLASSES, EPISODES_FILENAME, read_episodes, write_episode
 
-from .conftest import run_main, run_script
+from .conftest import run_in_process, run_main, run_script
 
 # per condition: (true, chosen) -> count; 20 episodes per class as in the paper
 PLAN = {
@@ -122,7 +122,7 @@ def test_held_out_episodes_are_matched_to_eval_info_by_their_seeds(tmp_path, cap
 
 def test_the_old_positional_form_still_works(tmp_path):
     write_plan(tmp_path / "runs")
-    result = run_script("spectrobot-report", str(tmp_path / "runs" / "blank"), "--out", str(tmp_path / "out"))
+    result = run_in_process(main, str(tmp_path / "runs" / "blank"), "--out", str(tmp_path / "out"))
     assert result.returncode == 0, result.stderr
     assert [c["condition"] for c in json.loads((tmp_path / "out" / "report.json").read_text())["conditions"]] == [
         "blank"]

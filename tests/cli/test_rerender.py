@@ -1,14 +1,14 @@
 """Record once, render many: a stock lerobot-record run with the raw sidecar, re-rendered to each of the
 paper's four conditions; the alignment verified by reproducing the recorded frames; a mismatched sidecar
-refused, naming the episode."""
+refused, naming the episode. The recordings are made by the installed lerobot-record in the session's lane
+(tests/conftest.py); spectrobot-rerender runs in this process (its main()), and as the installed script in
+two tests."""
 
 from __future__ import annotations
 
-import os
 import re
+import shlex
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,9 +17,8 @@ import pytest
 from spectrobot_lerobot.replay import SessionRenderer
 from spectrobot_lerobot.sidecar import read_sessions
 
-from .conftest import run_script
+from .conftest import BIN, run_in_process, run_script
 
-BIN = Path(sys.executable).parent
 CONDITIONS = {  # the paper's four, all made from one 200 kS/s recording
     "200k_nfft4096": {},
     "200k_nfft512": {"n_fft": 512},
@@ -28,33 +27,51 @@ CONDITIONS = {  # the paper's four, all made from one 200 kS/s recording
 }
 
 
-def record(root: Path, raw: Path, name: str, seed: int = 0, rate: int = 200_000, camera: str = "n_fft: 4096") -> None:
-    env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_HOME": str(root / "hf")}
+def record(root: Path, raw: Path, name: str, seed: int = 0, rate: int = 200_000, camera: str = "n_fft: 4096"
+           ) -> list[str]:
+    """The argv of a stock lerobot-record run of 2 episodes with the raw sidecar."""
     cameras = (f"{{tactile: {{type: spectrobot, source: {{type: sim_world, sample_rate: {rate}}}, {camera}, "
                f"raw_dir: {raw}}}}}")
-    out = subprocess.run([str(BIN / "lerobot-record"), "--robot.type=spectrobot_sim_so101",
-                          f"--robot.sample_rate={rate}", f"--robot.seed={seed}", f"--robot.cameras={cameras}",
-                          "--teleop.type=spectrobot_sim_expert", f"--dataset.repo_id=local/{name}",
-                          f"--dataset.root={root / name}", "--dataset.push_to_hub=false", "--dataset.single_task=t",
-                          "--dataset.num_episodes=2", "--dataset.episode_time_s=2", "--dataset.reset_time_s=0.5",
-                          "--dataset.fps=30", "--play_sounds=false", "--dataset.rgb_encoder.vcodec=h264",
-                          "--dataset.rgb_encoder.crf=0", "--dataset.rgb_encoder.pix_fmt=yuvj444p"],
-                         env=env, capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr[-3000:]
+    return [str(BIN / "lerobot-record"), "--robot.type=spectrobot_sim_so101", f"--robot.sample_rate={rate}",
+            f"--robot.seed={seed}", f"--robot.cameras={cameras}", "--teleop.type=spectrobot_sim_expert",
+            f"--dataset.repo_id=local/{name}", f"--dataset.root={root / name}", "--dataset.push_to_hub=false",
+            "--dataset.single_task=t", "--dataset.num_episodes=2", "--dataset.episode_time_s=2",
+            "--dataset.reset_time_s=0.5", "--dataset.fps=30", "--play_sounds=false",
+            "--dataset.rgb_encoder.vcodec=h264", "--dataset.rgb_encoder.crf=0",
+            "--dataset.rgb_encoder.pix_fmt=yuvj444p"]
+
+
+def _recordings(work: Path) -> dict:
+    """The three recordings this module re-renders, each by the installed lerobot-record, one after the other
+    in the session's lane (tests/conftest.py): `rec`, another of seed 5, and an all-black one at 20 kS/s (a dB
+    window far above the signal)."""
+    runs = [record(work, work / "raw", "rec"), record(work, work / "other_raw", "other", seed=5),
+            record(work, work / "black_raw", "black", rate=20_000, camera="n_fft: 512, db_min: 200, db_max: 210")]
+    return {"argv": ["bash", "-c", "set -e\n" + "\n".join(shlex.join(argv) for argv in runs)], "timeout": 600}
+
+
+LANE_JOBS = {"rerender_recordings": _recordings}
 
 
 @pytest.fixture(scope="module")
-def recording(tmp_path_factory) -> Path:
-    root = tmp_path_factory.mktemp("rerender")
-    record(root, root / "raw", "rec")
-    return root
+def recording(lane) -> Path:
+    job = lane["rerender_recordings"]
+    result = job.result()
+    assert result.returncode == 0, result.stderr[-3000:]
+    return job.work
 
 
 def rerender(recording: Path, out: str, camera: str = "{}", raw: str | Path = "raw", dataset: str = "rec",
-             *extra: str):
-    return run_script("spectrobot-rerender", f"--dataset.root={recording / dataset}",
-                      f"--dataset.repo_id=local/{dataset}", f"--raw_dir={recording / raw}",
-                      f"--out_root={recording / out}", f"--camera={camera}", "--progress=false", *extra)
+             *extra: str, installed: bool = False):
+    """spectrobot-rerender on the recording: its main() in this process, or (`installed`) the console script."""
+    args = (f"--dataset.root={recording / dataset}", f"--dataset.repo_id=local/{dataset}",
+            f"--raw_dir={recording / raw}", f"--out_root={recording / out}", f"--camera={camera}", "--progress=false",
+            *extra)
+    if installed:
+        return run_script("spectrobot-rerender", *args)
+    from spectrobot_lerobot.cli.rerender import main
+
+    return run_in_process(main, *args)
 
 
 @pytest.mark.slow
@@ -62,7 +79,7 @@ def rerender(recording: Path, out: str, camera: str = "{}", raw: str | Path = "r
 def test_the_original_settings_reproduce_the_recorded_frames_exactly(recording):
     from lerobot.datasets import LeRobotDataset
 
-    result = rerender(recording, "same")
+    result = rerender(recording, "same", installed=True)  # the installed script, as a process of its own
     assert result.returncode == 0, result.stderr[-3000:]
     assert "2 episodes verified" in result.stdout and "mean grey error 0.000" in result.stdout
     a = LeRobotDataset("local/rec", root=recording / "rec")
@@ -109,7 +126,6 @@ def test_one_recording_gives_each_of_the_papers_conditions(recording, name):
 @pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_a_sidecar_of_another_recording_is_refused_naming_the_episode(recording):
-    record(recording, recording / "other_raw", "other", seed=5)
     result = rerender(recording, "wrong", raw="other_raw")
     assert result.returncode == 2
     assert "episode 0: its" in result.stderr and "not reproduced by the raw sidecar" in result.stderr
@@ -122,7 +138,6 @@ def test_a_sidecar_of_another_recording_is_refused_naming_the_episode(recording)
 def test_a_featureless_recording_is_refused_naming_the_ambiguous_episode(recording):
     # all black: a dB window far above the signal, the case re-rendering exists for (2 s episodes, 0.5 s reset:
     # each episode fits at about 16 places, and the episode order pins none)
-    record(recording, recording / "black_raw", "black", rate=20_000, camera="n_fft: 512, db_min: 200, db_max: 210")
     result = rerender(recording, "black_out", "{db_min: -120, db_max: -40}", raw="black_raw", dataset="black")
     assert result.returncode == 2, result.stderr[-3000:]
     line = result.stderr.strip().splitlines()[-1]
@@ -173,7 +188,8 @@ def test_a_damaged_sidecar_is_refused_in_one_line_naming_the_file(recording, tmp
     raw = tmp_path / "raw"
     shutil.copytree(recording / "raw", raw)
     how(raw)
-    result = rerender(recording, f"out_{tmp_path.name}", camera, raw=raw)
+    # one row through the installed script: the one line is all that process prints on stderr
+    result = rerender(recording, f"out_{tmp_path.name}", camera, raw=raw, installed=attack == "meta.json not JSON")
     assert result.returncode == code, result.stderr[-3000:]
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("spectrobot-rerender: error: "), result.stderr[-3000:]

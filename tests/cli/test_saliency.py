@@ -9,6 +9,7 @@ import json
 import os
 import subprocess
 import sys
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,7 @@ from spectrobot_lerobot.cli.saliency import main
 from spectrobot_lerobot.dsp.spectrogram import SpectrogramSettings
 from spectrobot_lerobot.episodes import EPISODES_FILENAME
 
-from .conftest import run_main, run_script
+from .conftest import run_in_process, run_main, run_script
 
 CAMERA = "{height: 64, n_fft: 512}"  # the recipe's tactile camera: 64 x 224
 SETTINGS = SpectrogramSettings(sample_rate=20_000.0, n_fft=512, height=64)
@@ -63,7 +64,7 @@ def without_timing(result: dict) -> dict:
         "policy": {**result["policy"], "path": None}, "out": None}
 
 
-@pytest.mark.timeout(900)  # the first to ask for the session's `recipe` runs it
+@pytest.mark.timeout(900)  # the first to ask for the session's `recipe` may wait for its run
 def test_a_trained_act_runs_end_to_end_deterministically(work, act_runs):
     first, second = act_runs
     assert json.dumps(without_timing(first), sort_keys=True) == json.dumps(without_timing(second), sort_keys=True)
@@ -209,8 +210,10 @@ def test_a_policy_folder_that_is_no_trained_policy_is_one_error_line(tmp_path, a
     (dataset / "meta").mkdir(parents=True)
     (dataset / "meta" / "info.json").write_text("{}")  # refused before the dataset is read
     path = policy_folder(tmp_path, config, weights)
-    result = run_script("spectrobot-saliency", f"--policy.path={path}", f"--dataset.root={dataset}",
-                        f"--out={tmp_path / 'never'}", *FAST)
+    # one row through the installed script (the one line is all its process prints), the others in this process
+    installed = attack == POLICY_ATTACKS[0][0]
+    run = partial(run_script, "spectrobot-saliency") if installed else partial(run_in_process, main)
+    result = run(f"--policy.path={path}", f"--dataset.root={dataset}", f"--out={tmp_path / 'never'}", *FAST)
     assert result.returncode == 2, result.stderr[-3000:]
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("spectrobot-saliency: error: "), result.stderr[-3000:]
@@ -220,30 +223,32 @@ def test_a_policy_folder_that_is_no_trained_policy_is_one_error_line(tmp_path, a
 
 
 def test_no_episodes_is_refused_before_anything_is_written(tmp_path):
-    result = run_script("spectrobot-saliency", f"--policy.path={tmp_path}", f"--dataset.root={tmp_path}",
-                        f"--out={tmp_path / 'empty'}", *FAST, "--episodes=[]")
+    result = run_in_process(main, f"--policy.path={tmp_path}", f"--dataset.root={tmp_path}",
+                            f"--out={tmp_path / 'empty'}", *FAST, "--episodes=[]")
     assert result.returncode == 2, result.stderr[-3000:]
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "episodes=[] is invalid" in lines[0], result.stderr
     assert not (tmp_path / "empty").exists()
 
 
-@pytest.mark.timeout(900)  # the first to ask pays for the session's training
+@pytest.mark.timeout(900)  # the first to ask may wait for the session's training
 def test_a_policy_trained_on_other_images_is_refused_naming_both_shapes(work):
     # the recipe's policy saw 64 x 224 tactile images; this dataset's are 224 x 224 (its top camera is the same)
-    made = run_script("spectrobot-sim-dataset", f"--root={work / 'big'}", "--episodes=1", "--episode_time_s=1",
-                      "--camera={n_fft: 512}", "--top_height=48", "--top_width=64", "--box_spread=0", "--jobs=1",
-                      "--progress=false")
+    from spectrobot_lerobot.cli import sim_dataset
+
+    made = run_in_process(sim_dataset.main, f"--root={work / 'big'}", "--episodes=1", "--episode_time_s=1",
+                          "--camera={n_fft: 512}", "--top_height=48", "--top_width=64", "--box_spread=0", "--jobs=1",
+                          "--progress=false")
     assert made.returncode == 0, made.stderr[-3000:]
-    result = run_script("spectrobot-saliency", f"--policy.path={checkpoint(work)}", f"--dataset.root={work / 'big'}",
-                        f"--out={work / 'big_out'}", *FAST[:-1], "--camera={n_fft: 512}")
+    result = run_in_process(main, f"--policy.path={checkpoint(work)}", f"--dataset.root={work / 'big'}",
+                            f"--out={work / 'big_out'}", *FAST[:-1], "--camera={n_fft: 512}")
     assert result.returncode == 2, result.stderr[-3000:]
     line = result.stderr.strip().splitlines()[-1]
     assert "trained on observation.images.tactile images of 3 x 64 x 224" in line and "holds 3 x 224 x 224" in line
     assert not (work / "big_out").exists()
 
 
-@pytest.mark.timeout(900)  # the first to ask pays for the session's training
+@pytest.mark.timeout(900)  # the first to ask may wait for the session's training
 def test_labels_that_are_not_utf8_are_refused_naming_the_file(work, capsys):
     labels = work / "latin1.jsonl"
     labels.write_bytes('{"episode": 0, "true": "caf\xe9"}\n'.encode("latin-1"))

@@ -6,25 +6,34 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from spectrobot_lerobot.cli.sim_dataset import main
 from spectrobot_lerobot.episodes import read_episodes
 from spectrobot_lerobot.sim.env import ShakeSortEnv
 from spectrobot_lerobot.sim.expert import expert_action
 
-from .conftest import run_script
+from .conftest import BIN, run_in_process
 
 CAMERA = {"n_fft": 256, "width": 64, "height": 32}
 FIRST, EPISODES, SECONDS = 2, 3, 1.5
 
 
+def _dataset_run(work):
+    """The installed script, as a process of its own in the session's lane (tests/conftest.py)."""
+    return {"argv": [str(BIN / "spectrobot-sim-dataset"), f"--root={work / 'dataset'}", f"--episodes={EPISODES}",
+                     f"--first_episode={FIRST}", f"--episode_time_s={SECONDS}",
+                     "--camera={n_fft: 256, width: 64, height: 32}", "--jobs=2", "--progress=false"]}
+
+
+LANE_JOBS = {"sim_dataset_2_jobs": _dataset_run}
+
+
 @pytest.fixture(scope="module")
-def dataset(tmp_path_factory):
-    root = tmp_path_factory.mktemp("sim") / "dataset"
-    result = run_script("spectrobot-sim-dataset", f"--root={root}", f"--episodes={EPISODES}",
-                        f"--first_episode={FIRST}", f"--episode_time_s={SECONDS}",
-                        "--camera={n_fft: 256, width: 64, height: 32}", "--jobs=2", "--progress=false")
+def dataset(lane):
+    job = lane["sim_dataset_2_jobs"]
+    result = job.result()
     assert result.returncode == 0, result.stderr[-3000:]
     assert "x real time, 2 jobs" in result.stdout
-    return root
+    return job.work / "dataset"
 
 
 @pytest.mark.slow
@@ -67,12 +76,14 @@ def test_one_label_per_episode_numbered_like_the_dataset(dataset):
 
 
 def test_bad_settings_are_refused_with_the_field_named(tmp_path):
-    result = run_script("spectrobot-sim-dataset", f"--root={tmp_path / 'x'}", "--camera={n_fft: 100}")
+    # the tool's main() in this process: its installed script runs in the `dataset` fixture
+    result = run_in_process(main, f"--root={tmp_path / 'x'}", "--camera={n_fft: 100}")
     assert result.returncode == 2 and "n_fft=100 is invalid" in result.stderr
-    result = run_script("spectrobot-sim-dataset", f"--root={tmp_path}")
+    result = run_in_process(main, f"--root={tmp_path}")
     assert result.returncode == 2 and "exists already" in result.stderr
-    result = run_script("spectrobot-sim-dataset", f"--root={tmp_path / 'y'}", "--box_spread=2")
+    result = run_in_process(main, f"--root={tmp_path / 'y'}", "--box_spread=2")
     assert result.returncode == 2 and "box_spread=2" in result.stderr
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
 
 def test_the_camera_settings_come_from_a_config_file_too(tmp_path):
@@ -85,5 +96,5 @@ def test_the_camera_settings_come_from_a_config_file_too(tmp_path):
     camera = cfg.camera_config()
     assert (camera.n_fft, camera.height, cfg.episodes) == (64, 112, 8)
     path.write_text(f"root: {tmp_path / 'e'}\ncamera: {{n_fft: 100}}\n")
-    result = run_script("spectrobot-sim-dataset", f"--config_path={path}")
+    result = run_in_process(main, f"--config_path={path}")
     assert result.returncode == 2 and "n_fft=100 is invalid" in result.stderr

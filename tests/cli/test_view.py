@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import os
+import select
 import subprocess
-import time
 
 import numpy as np
 import pytest
@@ -71,11 +71,15 @@ def test_view_rejects_an_unknown_output_type(tmp_path, capsys):
 
 def test_the_live_window_runs_on_a_real_x_server(tmp_path):
     require_program(XVFB[0], "an X server for the live window", XVFB[1])
-    display = f":{90 + os.getpid() % 9}"
-    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "1280x1024x24", "-nolisten", "tcp"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ready, announce = os.pipe()  # -displayfd: the server picks a free display and writes it there once it listens
+    xvfb = subprocess.Popen(["Xvfb", "-displayfd", str(announce), "-screen", "0", "1280x1024x24", "-nolisten", "tcp"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, pass_fds=(announce,))
+    os.close(announce)
     try:
-        time.sleep(1.0)
+        with os.fdopen(ready) as pipe:
+            assert select.select([pipe], [], [], 60)[0], "Xvfb did not start listening within 60 s"
+            display = ":" + pipe.readline().strip()
+        assert display != ":", f"Xvfb exited (status {xvfb.poll()})"
         os.environ["DISPLAY"] = display
         try:
             result = run_script("spectrobot-view", "--seconds=3", "--camera.width=64", cwd=tmp_path)

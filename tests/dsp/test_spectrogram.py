@@ -193,3 +193,25 @@ def test_an_image_too_long_for_memory_or_for_patience_is_refused():
         SpectrogramSettings(n_fft=8192, width=4096, sample_rate=200_000)
     with pytest.raises(ValueError, match="would span 5123 s, more than 600 s"):
         SpectrogramSettings(n_fft=512, width=2000, sample_rate=100)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_psd_equals_scipys_short_time_fft(seed):
+    """The definition pinned to `ShortTimeFFT` too (scipy calls `signal.spectrogram` legacy): segments at
+    k*hop, one-sided PSD with the non-edge bins doubled ('onesided2X', scale_to='psd'), mean removed."""
+    rng = np.random.default_rng(1000 + seed)
+    kw = random_settings(rng)
+    fs = kw.pop("sample_rate")
+    s = SpectrogramSettings(sample_rate=fs, **kw)
+    n = int(s.history * rng.uniform(0.3, 1.6)) + int(rng.integers(0, s.n_fft))
+    t = np.arange(n) / fs
+    x = 1e-4 * rng.standard_normal(n) + 3e-3 * np.sin(2 * np.pi * rng.uniform(0, fs / 2) * t) + 0.5
+    freqs, psd = spectrogram_psd(x, fs, **kw)
+    sft = scipy.signal.ShortTimeFFT(s.window_values, hop=s.hop, fs=fs, fft_mode="onesided2X", scale_to="psd")
+    p_ref = sft.spectrogram(x, detr="constant", p0=0, p1=(n - s.n_fft // 2) // s.hop, k_offset=s.n_fft // 2)
+    p_ref = p_ref[:, :s.complete_columns(n)]  # the columns whose segment lies inside the samples
+    shown = min(p_ref.shape[1], s.width)
+    assert psd.shape == (len(freqs), shown)
+    np.testing.assert_allclose(freqs, sft.f[s.band], rtol=1e-12)
+    if shown:
+        np.testing.assert_allclose(psd, p_ref[s.band, p_ref.shape[1] - shown:], rtol=1e-9, atol=0)

@@ -5,13 +5,12 @@ examples/sim_workflow.sh runs lerobot-record -> lerobot-train (ACT) -> lerobot-r
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
+import runpy
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli.conftest import run_in_process
 
 from spectrobot_lerobot.episodes import read_episodes
 
@@ -19,14 +18,9 @@ SCRIPT = Path(__file__).parents[2] / "examples" / "sim_workflow.sh"
 
 
 @pytest.fixture(scope="module")
-def workdir(tmp_path_factory) -> Path:
-    work = tmp_path_factory.mktemp("stock_loop")
-    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}", "HF_HUB_OFFLINE": "1",
-           "HF_HOME": str(work / "hf"), "EPISODES": "2", "STEPS": "3", "BATCH": "2", "CHUNK": "10",
-           "ROLLOUT_EPISODES": "1", "ROLLOUT_S": "2", "EVAL_EPISODES": "1", "EVAL_STEPS": "20"}
-    out = subprocess.run(["bash", str(SCRIPT), str(work)], env=env, capture_output=True, text=True, timeout=600)
-    assert out.returncode == 0, f"sim_workflow.sh failed:\n{out.stdout[-3000:]}\n{out.stderr[-8000:]}"
-    return work
+def workdir(stock_loop: Path) -> Path:
+    """examples/sim_workflow.sh's folder (tests/conftest.py runs it once, as a process of its own, in the lane)."""
+    return stock_loop
 
 
 @pytest.mark.slow
@@ -52,11 +46,12 @@ def test_record_writes_tactile_video_and_labels(workdir: Path):
 @pytest.mark.slow
 @pytest.mark.timeout(660)
 def test_the_main_jobs_class_figure_draws_from_the_recording(workdir: Path):
-    # scripts/demo.sh's last step (examples/shake_sort_classes.py), on this recording: 2 episodes = 2 classes
-    out = subprocess.run([sys.executable, str(SCRIPT.parent / "shake_sort_classes.py"),
-                          "--root", str(workdir / "dataset"), "--labels", str(workdir / "record_labels.jsonl"),
-                          "--out", str(workdir / "classes.png")],
-                         capture_output=True, text=True, timeout=120)
+    # scripts/demo.sh's last step (examples/shake_sort_classes.py), on this recording: 2 episodes = 2 classes;
+    # the script run as __main__ in this process (its imports are the suite's own)
+    script = SCRIPT.parent / "shake_sort_classes.py"
+    out = run_in_process(lambda: runpy.run_path(str(script), run_name="__main__"), "--root", str(workdir / "dataset"),
+                         "--labels", str(workdir / "record_labels.jsonl"), "--out", str(workdir / "classes.png"),
+                         argv0=str(script))
     assert out.returncode == 0, out.stderr[-3000:]
     recorded = [line for line in out.stdout.splitlines() if ": episode " in line]
     assert len(recorded) == 2 and out.stdout.count("not recorded") == 2, out.stdout
@@ -92,9 +87,9 @@ def test_train_rollout_and_eval_outputs(workdir: Path):
 def test_sim_dataset_writes_what_lerobot_record_writes(workdir: Path, tmp_path: Path):
     recorded = json.loads((workdir / "dataset" / "meta" / "info.json").read_text())
     root = tmp_path / "sim"
-    out = subprocess.run([str(Path(sys.executable).parent / "spectrobot-sim-dataset"), f"--root={root}",
-                          "--episodes=1", "--episode_time_s=1", "--jobs=1", "--progress=false"],
-                         capture_output=True, text=True, timeout=300)
+    from spectrobot_lerobot.cli.sim_dataset import main  # its installed script runs in tests/cli/test_sim_dataset.py
+
+    out = run_in_process(main, f"--root={root}", "--episodes=1", "--episode_time_s=1", "--jobs=1", "--progress=false")
     assert out.returncode == 0, out.stderr[-3000:]
     generated = json.loads((root / "meta" / "info.json").read_text())
     for info in (recorded, generated):

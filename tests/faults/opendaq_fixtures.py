@@ -10,7 +10,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -25,6 +24,7 @@ OPENDAQ_TESTS = Path(__file__).resolve().parents[1] / "opendaq"
 if str(OPENDAQ_TESTS) not in sys.path:
     sys.path.insert(0, str(OPENDAQ_TESTS))
 
+from leftovers import native_threads, new_threads, open_fds, spectrobot_threads  # noqa: E402, F401  (the matrix imports them from here too)
 from opendaq_netns import WRAPPER, in_private_netns  # noqa: E402
 from opendaq_server import OpenDAQServer  # noqa: E402
 
@@ -77,16 +77,6 @@ def endpoint(kind: str, port: int) -> Iterator[Endpoint]:
         process.stdout.close()
 
 
-def spectrobot_threads() -> list[str]:
-    return sorted(t.name for t in threading.enumerate() if t.name.startswith("spectrobot"))
-
-
-def open_fds() -> int:
-    return len(os.listdir("/proc/self/fd"))
-
-
-def native_threads() -> int:
-    return len(os.listdir("/proc/self/task"))
 
 
 def listening_sockets() -> list[str]:
@@ -121,13 +111,13 @@ class Leftovers:
 
     @classmethod
     def now(cls) -> Leftovers:
-        from spectrobot_lerobot.sources.opendaq import removed_devices
+        from spectrobot_lerobot.sources.opendaq_pool import removed_devices
 
         return cls(spectrobot_threads(), native_threads(), open_fds(), removed_devices())
 
     def check(self) -> None:
         from spectrobot_lerobot.sources import open_sources
-        from spectrobot_lerobot.sources.opendaq import close_idle_devices, kept_devices, removed_devices
+        from spectrobot_lerobot.sources.opendaq_pool import close_idle_devices, kept_devices, removed_devices
 
         assert open_sources() == {}, "a camera left its source open"
         assert all(users == 0 for users in kept_devices().values()), kept_devices()
@@ -135,10 +125,10 @@ class Leftovers:
         removed = removed_devices() - self.removals
         allowed = self.fds + SDK_FDS_LEAKED_PER_REMOVAL * removed
         deadline = time.monotonic() + SETTLE_S
-        while time.monotonic() < deadline and (spectrobot_threads() != self.threads or open_fds() > allowed
+        while time.monotonic() < deadline and (new_threads(self.threads) or open_fds() > allowed
                                                or native_threads() > self.natives):
             time.sleep(0.02)
-        assert spectrobot_threads() == self.threads
+        assert new_threads(self.threads) == []
         assert native_threads() <= self.natives, "openDAQ worker threads outlived the case"
         assert open_fds() <= allowed, (f"{open_fds() - self.fds} fds more than before the case; the SDK's "
                                        f"leak accounts for {allowed - self.fds} ({removed} devices removed)")

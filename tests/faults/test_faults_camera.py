@@ -7,7 +7,6 @@ The backend rows (openDAQ, Teensy) are in the files beside this one.
 
 from __future__ import annotations
 
-import os
 import threading
 import time
 import traceback
@@ -16,6 +15,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from leftovers import open_fds  # noqa: E402
 
 from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig, frame_clock, render_spectrogram
 from spectrobot_lerobot import camera as camera_module
@@ -23,14 +23,6 @@ from spectrobot_lerobot.errors import DeviceNotConnectedError, SourceConfigError
 from spectrobot_lerobot.sources import SimulatedSourceConfig, open_sources
 from spectrobot_lerobot.sources.base import Source, Subscription
 from spectrobot_lerobot.sources.simulated import SimulatedSignal
-
-
-def spectrobot_threads() -> list[str]:
-    return sorted(t.name for t in threading.enumerate() if t.name.startswith("spectrobot"))
-
-
-def open_fds() -> int:
-    return len(os.listdir("/proc/self/fd"))
 
 
 def assert_read_equals_the_offline_render(cam: SpectrobotCamera, width: int, channel: int = 0) -> None:
@@ -46,19 +38,6 @@ def assert_read_equals_the_offline_render(cam: SpectrobotCamera, width: int, cha
     first = cam._maker.engine.origin
     x = SimulatedSignal(0, 20_000).generate(channel, first, info.newest_index + 1 - first)
     np.testing.assert_array_equal(frame, render_spectrogram(x, 20_000.0, width=width))
-
-
-@pytest.fixture
-def clean():
-    """Asserts that the test left no source, thread or fd behind."""
-    threads, fds = spectrobot_threads(), open_fds()
-    yield
-    deadline = time.monotonic() + 2.0
-    while spectrobot_threads() != threads and time.monotonic() < deadline:
-        time.sleep(0.02)
-    assert open_sources() == {}
-    assert spectrobot_threads() == threads
-    assert open_fds() <= fds
 
 
 class Injected(RuntimeError):

@@ -11,7 +11,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from spectrobot_lerobot.cli import listen
+from spectrobot_lerobot import listen
+from spectrobot_lerobot.cli import listen as listen_tool
 
 
 class PortAudioError(Exception):
@@ -82,7 +83,7 @@ ROWS = [  # (attack, arguments, set-up, exit status, words of the one error line
 def test_an_output_fault_is_one_error_line(sd, capsys, attack, args, setup, code, words):
     setup(sd)
     with pytest.raises(SystemExit) as exit_:
-        listen.main(["--output=fake", "--seconds=1", *args])
+        listen_tool.main(["--output=fake", "--seconds=1", *args])
     err = capsys.readouterr().err
     assert exit_.value.code == code, err
     lines = err.strip().splitlines()
@@ -93,7 +94,7 @@ def test_an_output_fault_is_one_error_line(sd, capsys, attack, args, setup, code
 
 
 def test_an_output_lost_while_playing_is_said_and_played_again_when_it_answers(sd, caplog):
-    listener = listen.Listener(listen.ListenConfig(output="fake"))
+    listener = listen_tool.ListenConfig(output="fake").listener()
     listener.start()
     try:
         time.sleep(0.8)

@@ -35,7 +35,8 @@ from system_parts import OPENDAQ, require_module
 from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig
 from spectrobot_lerobot.errors import SourceConfigError, SourceConnectionError, SourceLostError, StreamFormatError
 from spectrobot_lerobot.sources import OpenDAQSourceConfig, SampleBlock, acquire_source, release_source
-from spectrobot_lerobot.sources.opendaq import OpenDAQSource, close_idle_devices, kept_devices
+from spectrobot_lerobot.sources.opendaq import OpenDAQSource
+from spectrobot_lerobot.sources.opendaq_pool import close_idle_devices, kept_devices
 
 pytestmark = pytest.mark.timeout(120, method="thread")  # a hang inside the SDK holds the GIL
 

@@ -13,7 +13,6 @@ Timings are measured from the fault to the first error a control loop sees (`rea
 from __future__ import annotations
 
 import contextlib
-import os
 import re
 import signal
 import sys
@@ -42,6 +41,7 @@ from spectrobot_lerobot.sources import (
 from spectrobot_lerobot.sources.teensy import TeensySource
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "teensy"))  # the fake device's helpers
+from leftovers import open_fds  # noqa: E402
 from system_parts import CC, missing  # noqa: E402
 from teensy_fakes import FakeDevice, assert_exact, build, compiler, indices  # noqa: E402
 
@@ -53,28 +53,6 @@ BIPOLAR_10V = 0x00
 
 
 # ---- what "nothing left running" means ---------------------------------------------------------------
-def spectrobot_threads() -> list[str]:
-    return sorted(t.name for t in threading.enumerate() if t.name.startswith("spectrobot"))
-
-
-def open_fds() -> int:
-    return len(os.listdir("/proc/self/fd"))
-
-
-@pytest.fixture
-def clean() -> Iterator[None]:
-    """The test left no source, spectrobot thread or fd behind. Request it first: the fake devices (`plug`)
-    are then unplugged before it checks."""
-    threads, fds = spectrobot_threads(), open_fds()
-    yield
-    deadline = time.monotonic() + 2.0
-    while spectrobot_threads() != threads and time.monotonic() < deadline:
-        time.sleep(0.02)
-    assert open_sources() == {}
-    assert spectrobot_threads() == threads
-    assert open_fds() == fds
-
-
 @pytest.fixture(scope="module")
 def fake_binary(tmp_path_factory: pytest.TempPathFactory) -> Path:
     cc = compiler()

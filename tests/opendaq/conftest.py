@@ -27,7 +27,7 @@ def private_netns() -> None:
 
 
 def _server(port: int, *args: str) -> Iterator[OpenDAQServer]:
-    from spectrobot_lerobot.sources.opendaq import close_idle_devices
+    from spectrobot_lerobot.sources.opendaq_pool import close_idle_devices
 
     server = OpenDAQServer(port, *args).start()
     try:

@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from spectrobot_lerobot.camera import SpectrobotCamera
+from spectrobot_lerobot.camera import SpectrobotCamera, found_camera
 from spectrobot_lerobot.config import SpectrobotCameraConfig, camera_config
 from spectrobot_lerobot.dsp import render_spectrogram
 from spectrobot_lerobot.errors import StreamFormatError
@@ -176,7 +176,7 @@ def test_find_lists_the_servers_signals_with_ready_configs(server_20k):
     found = OpenDAQSource.find(connections=[connection])
     by_channel = {f["channel"]: f for f in found if f["connection"] == connection}
     assert {"PySine", "AI0", "AI1"} <= set(by_channel)
-    config = by_channel["PySine"]["config"]
+    config = found_camera("opendaq", by_channel["PySine"])["config"]
     assert config == {"type": "spectrobot", "source": {"type": "opendaq", "connection": connection,
                                                        "channel": "PySine", "sample_rate": 20_000.0}}
     assert camera_config(config).source == OpenDAQSourceConfig(connection=connection, channel="PySine")

@@ -283,19 +283,20 @@ def test_targets_must_be_six_finite_angles(bad):
         World(0).set_targets(np.array(bad))
 
 
-def test_the_wrist_roll_is_a_clock_from_the_lift_to_the_carry():
+def test_the_wrist_roll_is_a_clock_from_the_lift_to_the_carrys_end():
     # one frame of joint positions tells where the arm is in the fixed timeline: the roll is 0 until the
-    # lift, then rises at one constant rate for every episode until the carry starts
+    # lift, then rises at one constant rate for every episode until the carry ends (a replan in mid-carry
+    # knows how far it is, so the pan tells the bin)
     for index in range(6):
         plan = Plan.draw(0, index)
         ep = World(0, FS).begin_episode(index)
-        lift, carry = plan.start("lift"), plan.decision
+        lift, carry = plan.start("lift"), plan.end("carry")
         rate = ROLL_DEG / (carry - lift)
         for t in np.linspace(0, lift, 7):
             assert expert_action(ep, ep.start_time + t, 0)[4] == 0.0
         for t in np.linspace(lift, carry, 9):
             assert expert_action(ep, ep.start_time + t, 0)[4] == pytest.approx(rate * (t - lift))
-        assert rate == pytest.approx(ROLL_DEG / (Plan.draw(0, 0).decision - Plan.draw(0, 0).start("lift")))
+        assert rate == pytest.approx(ROLL_DEG / (Plan.draw(0, 0).end("carry") - Plan.draw(0, 0).start("lift")))
         assert expert_action(ep, ep.start_time + sum(plan.durations), 0)[4] == 0.0  # home again
 
 

@@ -25,7 +25,8 @@ import numpy as np
 import pytest
 from system_parts import PORTAUDIO, PULSEAUDIO, missing
 
-from spectrobot_lerobot.sources import soundcard  # registers the source type (importable without sounddevice)
+from spectrobot_lerobot.errors import SourceSdkMissingError
+from spectrobot_lerobot.sources import portaudio, soundcard  # noqa: F401  (registers the source type; no sounddevice yet)
 
 PULSE_BIN = shutil.which("pulseaudio")
 PULSE_PLUGIN = Path("/usr/lib/x86_64-linux-gnu/alsa-lib/libasound_module_pcm_pulse.so")
@@ -61,14 +62,14 @@ class AlsaHome:
 
     def refresh(self) -> None:
         """Make PortAudio re-read the ALSA config (it enumerates devices once, at initialisation)."""
-        assert soundcard.refresh_devices(soundcard.portaudio()), "a PortAudio stream is still open"
+        assert portaudio.refresh_devices(portaudio.portaudio()), "a PortAudio stream is still open"
 
 
 @pytest.fixture
 def alsa(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[AlsaHome]:
     try:
-        sd = soundcard.portaudio()
-    except (ImportError, OSError) as exc:
+        sd = portaudio.portaudio()
+    except SourceSdkMissingError as exc:
         missing(f"PortAudio and sounddevice for the sound-card tests ({exc})", PORTAUDIO)
     home = tmp_path / "home"
     (home / ".config" / "pulse").mkdir(parents=True)
@@ -77,7 +78,7 @@ def alsa(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[AlsaHome]:
     monkeypatch.setenv("PULSE_CLIENTCONFIG", str(home / ".config" / "pulse" / "client.conf"))
     yield AlsaHome(home)
     monkeypatch.undo()
-    soundcard.refresh_devices(sd)  # forget the test's devices
+    portaudio.refresh_devices(sd)  # forget the test's devices
 
 
 class PulseServer:

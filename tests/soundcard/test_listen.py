@@ -10,7 +10,9 @@ from conftest import AlsaHome, tone_modules
 from scipy import signal
 
 from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig
-from spectrobot_lerobot.cli.listen import ListenConfig, Listener, Sonifier, main, resampler_for
+from spectrobot_lerobot.cli.listen import ListenConfig, main
+from spectrobot_lerobot.dsp.sonify import Sonifier, resampler_for
+from spectrobot_lerobot.listen import ListenSettings
 from spectrobot_lerobot.sources.base import open_sources
 from spectrobot_lerobot.sources.simulated import SimulatedSignal, SimulatedSourceConfig
 from spectrobot_lerobot.sources.soundcard import SoundcardSourceConfig
@@ -187,7 +189,7 @@ def test_sixty_seconds_of_stream_play_without_a_dropout_in_simulated_time(alsa):
     alsa.refresh()
     camera = SpectrobotCameraConfig(source=SimulatedSourceConfig(seed=4, paced=False), n_fft=512)
     cfg = ListenConfig(camera=camera, output="fast_speaker", output_rate=OUT_RATE, gain_db=20)
-    listener = Listener(cfg)
+    listener = cfg.listener()
     listener.start()
     try:
         deadline = time.monotonic() + 240  # a hang, not a speed: 60 s of stream take a few seconds here
@@ -202,7 +204,7 @@ def test_sixty_seconds_of_stream_play_without_a_dropout_in_simulated_time(alsa):
     y = y[:, 0]
     rate = camera.sample_rate
     x = SimulatedSignal(4, rate).generate(0, 0, int((len(y) / OUT_RATE + 1) * rate))  # from its first sample
-    want = Listener(cfg).sonifier.process(x).astype(np.float32)
+    want = cfg.listener().sonifier.process(x).astype(np.float32)
     assert np.abs(want[:OUT_RATE]).max() > 0.05  # a signal to compare, not silence
     start = int(np.flatnonzero(np.abs(y) > 0)[0]) - int(np.flatnonzero(np.abs(want) > 0)[0])  # after the prefill
     n = len(y) - start
@@ -215,8 +217,8 @@ def test_the_listener_shares_the_cameras_connection(rig):
                                         n_fft=512)
     cam = SpectrobotCamera(camera_cfg)
     cam.connect(warmup=False)
-    listener = Listener(ListenConfig(camera=camera_cfg, output="speaker", band_low=BAND[0], band_high=BAND[1],
-                                     shift_hz=SHIFT))
+    listener = ListenConfig(camera=camera_cfg, output="speaker", band_low=BAND[0], band_high=BAND[1],
+                            shift_hz=SHIFT).listener()
     try:
         listener.start()
         try:
@@ -256,7 +258,25 @@ def test_a_camera_with_listen_plays_its_own_source_inside_the_recording(rig):
 
 
 def test_bad_listen_settings_in_a_camera_are_refused_at_configuration():
-    with pytest.raises(ValueError, match="listen: gain_db=200 is invalid"):
-        SpectrobotCameraConfig(listen={"gain_db": 200})
+    from spectrobot_lerobot.config import camera_config
+
+    with pytest.raises(ValueError, match=r"listen: gain_db=200(\.0)? is invalid"):
+        camera_config({"listen": {"gain_db": 200}})
     with pytest.raises(ValueError, match="listen: volume unknown; allowed: output, output_rate"):
-        SpectrobotCameraConfig(listen={"volume": 3})
+        camera_config({"listen": {"volume": 3}})
+    with pytest.raises(ValueError, match="listen='loud' is invalid: give a mapping of output, output_rate"):
+        camera_config({"listen": "loud"})
+    with pytest.raises(ValueError, match="listen: band_high=30000 is invalid.*Nyquist"):  # checked against the camera
+        SpectrobotCameraConfig(listen=ListenSettings(band_high=30_000))
+    with pytest.raises(ValueError, match="listen=.* is invalid: give a mapping"):  # typed, as `source` is
+        SpectrobotCameraConfig(listen={"gain_db": 3})
+
+
+def test_a_cameras_listen_settings_are_typed_and_survive_a_round_trip():
+    import draccus
+
+    from spectrobot_lerobot.config import camera_config
+
+    cfg = camera_config({"listen": {"output": "speaker", "gain_db": 20}})
+    assert isinstance(cfg.listen, ListenSettings) and cfg.listen.gain_db == 20.0
+    assert draccus.decode(SpectrobotCameraConfig, draccus.encode(cfg)) == cfg

@@ -14,13 +14,8 @@ from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig, render_
 from spectrobot_lerobot.config import camera_config
 from spectrobot_lerobot.errors import SourceConfigError, SourceConnectionError, SourceLostError
 from spectrobot_lerobot.sources.base import acquire_source, open_sources, release_source
-from spectrobot_lerobot.sources.soundcard import (
-    SoundcardSource,
-    SoundcardSourceConfig,
-    StreamClock,
-    portaudio,
-    resolve_device,
-)
+from spectrobot_lerobot.sources.portaudio import portaudio, resolve_device
+from spectrobot_lerobot.sources.soundcard import SoundcardSource, SoundcardSourceConfig, StreamClock
 
 
 # ---- configuration (no device needed) ---------------------------------------------------------------
@@ -64,7 +59,7 @@ def test_the_module_and_config_work_without_sounddevice_and_connect_says_how_to_
         "cam = SpectrobotCamera(SpectrobotCameraConfig(source=SoundcardSourceConfig(device='USB')))\n"
         "try:\n    cam.connect()\nexcept Exception as exc:\n    print(type(exc).__name__, exc)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True).stdout
-    assert "SourceConnectionError" in out and "lerobot_camera_spectrobot[soundcard]" in out and "libportaudio2" in out
+    assert "SourceSdkMissingError" in out and "lerobot_camera_spectrobot[soundcard]" in out and "libportaudio2" in out
 
 
 # ---- the stream clock (pure) ------------------------------------------------------------------------
@@ -166,7 +161,7 @@ def test_find_lists_each_input_with_channels_and_rates_and_a_valid_snippet(alsa:
     entry = found["soundcard:piezo"]
     assert entry["channels"] == 128 and {48_000, 96_000, 192_000} <= set(entry["rates"])
     assert "128 input channels" in entry["name"] and "192000" in entry["name"]
-    cfg = camera_config(entry["config"])
+    cfg = camera_config({"source": entry["settings"]})
     assert (cfg.source.type, cfg.source.device, cfg.source.channel) == ("soundcard", "piezo", 0)
 
 

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from teensy_fakes import FakeDevice, assert_exact, collect, indices
 
+from spectrobot_lerobot.camera import found_camera
 from spectrobot_lerobot.config import camera_config
 from spectrobot_lerobot.errors import SourceConfigError
 from spectrobot_lerobot.sources import (
@@ -134,10 +135,12 @@ def test_find_lists_ports_that_answer_hello(fake: FakeDevice, monkeypatch: pytes
         found = TeensySource.find()
     finally:
         silent.unplug()
-    assert [f["config"]["source"]["channel"] for f in found] == list(range(8))
-    assert {f["config"]["source"]["port"] for f in found} == {fake.port}
-    assert all(f["source"] == "teensy" and f["type"] == "spectrobot" for f in found)
-    config = camera_config(found[3]["config"])  # what find prints is a camera config as it stands
+    assert [f["settings"]["channel"] for f in found] == list(range(8))
+    assert {f["settings"]["port"] for f in found} == {fake.port}
+    assert all(f["settings"]["type"] == "teensy" for f in found)
+    camera = found_camera("teensy", found[3])
+    assert camera["source"] == "teensy" and camera["type"] == "spectrobot"
+    config = camera_config(camera["config"])  # what find prints is a camera config as it stands
     assert config.source == TeensySourceConfig(port=fake.port, channel=3)
 
 

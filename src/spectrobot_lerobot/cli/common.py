@@ -10,7 +10,6 @@ messages are the configs' own.
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import shlex
 import sys
@@ -21,8 +20,10 @@ import draccus
 import yaml
 from draccus.argparsing import ArgumentParser
 
+from .. import sim  # noqa: F401  (registers source type sim_world: every tool takes and lists the same types)
 from ..config import SpectrobotCameraConfig, config_error_message, strict_numbers
 from ..errors import DeviceNotConnectedError, SourceConfigError, StreamFormatError
+from ..sources.base import SourceConfig
 
 
 class CliError(Exception):
@@ -77,7 +78,7 @@ class ToolParser(ArgumentParser):
 def tool_parser(cls: type) -> ArgumentParser:
     """draccus' parser for `cls`, its help tidied to read like LeRobot's: each option once, the mapping
     options explained, the source type's real default, each source's group titled by its type."""
-    from ..sources.base import SourceConfig, source_types
+    from ..sources.base import source_types
 
     parser = ToolParser(config_class=cls)
     seen: set[tuple[str, ...]] = set()
@@ -140,17 +141,16 @@ def config_mapping(config: SpectrobotCameraConfig) -> dict[str, Any]:
     return out
 
 
-def _fresh_source(config: SpectrobotCameraConfig) -> Any:
+def _fresh_source(config: SpectrobotCameraConfig) -> SourceConfig:
     """A source config of the same type with only its identifying fields copied (the defaults' baseline)."""
     cls = type(config.source)
     kept = {name: getattr(config.source, name) for name in _required(config.source)}
     return cls(**kept)
 
 
-def _required(source: Any) -> tuple[str, ...]:
-    """Fields a source cannot do without (the address of its device)."""
-    names = {f.name for f in dataclasses.fields(source)}
-    return tuple(n for n in ("connection", "port", "device", "world") if n in names)
+def _required(source: SourceConfig) -> tuple[str, ...]:
+    """Fields a source cannot do without (the address of its device, which its config names)."""
+    return () if source.address_field is None else (source.address_field,)
 
 
 # ---- running a tool ----------------------------------------------------------------------------

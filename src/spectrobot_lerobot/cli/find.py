@@ -18,14 +18,13 @@ from typing import Any
 
 from tqdm import tqdm
 
+from ..camera import found_camera
 from ..config import camera_config, source_names
+from ..errors import SourceSdkMissingError
 from ..sources.base import source_types
 from .common import cameras_snippet, flow, parse_config, run_tool
 
 PROG = "spectrobot-find"
-INSTALL_HINTS = {"opendaq": "pip install 'lerobot_camera_spectrobot[opendaq]'",
-                 "teensy": "pip install 'lerobot_camera_spectrobot[teensy]'",
-                 "soundcard": "pip install 'lerobot_camera_spectrobot[soundcard]' and apt-get install libportaudio2"}
 NOT_LISTED = ("sim_world",)  # found through its robot, not on this machine
 
 
@@ -42,17 +41,6 @@ class FindConfig:
             raise ValueError(f"types={unknown} is invalid: allowed {', '.join(known)}")
 
 
-# why a backend found nothing, and what to try
-NOTHING_FOUND = {
-    "soundcard": "PortAudio lists no audio input (is the card plugged in? `python -m sounddevice` shows what "
-                 "PortAudio sees)",
-    "teensy": "no serial port answered the Teensy's HELLO (plugged in, flashed with firmware/teensy41_ads8688? "
-              "name a port: SPECTROBOT_TEENSY_PORTS=/dev/ttyACM0)",
-    "opendaq": "discovery found no openDAQ device (same network? mDNS allowed? name one: "
-               "SPECTROBOT_OPENDAQ_CONNECTIONS=daq.nd://HOST)",
-}
-
-
 def is_simulator(entry: dict[str, Any]) -> bool:
     """The simulated source, and openDAQ's built-in reference devices (daqref://, 1000 S/s sines)."""
     return bool(entry.get("simulator")) or str(entry.get("connection", "")).startswith("daqref://")
@@ -66,12 +54,12 @@ def discover(kinds: list[str]) -> tuple[list[dict[str, Any]], dict[str, str]]:
     for kind in tqdm(kinds, desc="searching", unit="source type", leave=False, file=sys.stderr,
                      disable=len(kinds) < 2 or None):
         try:
-            entries = configs[kind].source_class().find()
-        except ImportError as exc:
-            status[kind] = f"unavailable ({exc}; {INSTALL_HINTS.get(kind, 'install its SDK')})"
+            entries = [found_camera(kind, entry) for entry in configs[kind].source_class().find()]
+        except SourceSdkMissingError as exc:  # its message says what to install (the config's install_hint)
+            status[kind] = f"unavailable ({exc})"
             continue
         except Exception as exc:  # one backend's failure must not hide the others
-            status[kind] = f"discovery failed: {exc}"
+            status[kind] = f"discovery failed: {type(exc).__name__}: {exc}"
             continue
         for entry in entries:
             try:  # a snippet must be valid as printed
@@ -81,7 +69,7 @@ def discover(kinds: list[str]) -> tuple[list[dict[str, Any]], dict[str, str]]:
             found.append({**entry, "simulator": is_simulator(entry), "snippet": cameras_snippet(entry["config"])})
         simulators = sum(is_simulator(e) for e in entries)
         status[kind] = (f"{len(entries)} found" + (f" ({simulators} simulated)" if simulators else "")
-                        if entries else f"nothing found: {NOTHING_FOUND.get(kind, 'no device answered')}")
+                        if entries else f"nothing found: {configs[kind].nothing_found}")
     found.sort(key=lambda e: e["simulator"])  # stable: real devices first, each type in its order
     return found, status
 

@@ -25,15 +25,37 @@ PASSBAND = 0.9  # of the new Nyquist frequency: the band shown undistorted
 MAX_FACTOR = 64
 
 
+def kaiser_lowpass(cutoff: float, width: float, fs: float = 2.0, stopband_db: float = STOPBAND_DB) -> np.ndarray:
+    """A linear-phase Kaiser-window low-pass (scipy's `kaiserord` + `firwin`): the one FIR design of the
+    package, shared by the decimation here and the listening chain's resampler (sonify.py).
+
+    Parameters
+    ----------
+    cutoff : float
+        The -6 dB point, in the unit of `fs` (Hz, or cycles per sample x 2 with the default fs=2).
+    width : float
+        Transition band width, same unit.
+    fs : float
+        Sample rate; 2.0 makes `cutoff` and `width` fractions of the Nyquist frequency.
+    stopband_db : float
+        Attenuation from `cutoff + width / 2` up, dB.
+
+    Returns
+    -------
+    taps : ndarray, shape (numtaps,)
+        An odd number of taps (a whole-sample delay), DC gain 1 before any normalisation.
+    """
+    numtaps, beta = kaiserord(stopband_db, width / (fs / 2))
+    return firwin(numtaps | 1, cutoff, window=("kaiser", beta), fs=fs)
+
+
 @lru_cache(maxsize=16)
 def lowpass(factor: int) -> np.ndarray:
     """The decimation filter's taps for `factor` (odd count, unit DC gain)."""
     nyquist_out = 0.5 / factor  # in cycles per input sample
     width = (1.0 - PASSBAND) * nyquist_out * 2  # transition width, normalised to the input Nyquist (=1)
-    taps, beta = kaiserord(STOPBAND_DB, width)
-    taps |= 1
     cutoff = (PASSBAND + 1.0) / 2 * nyquist_out * 2  # the middle of the transition band
-    h = firwin(taps, cutoff, window=("kaiser", beta))
+    h = kaiser_lowpass(cutoff, width)
     return h / h.sum()
 
 

@@ -8,12 +8,15 @@ put on the table at the first observation after `connect()`, and at the first ob
 than `episode_gap_s` after the last action (inside a control loop that gap is one tick, however slow the
 policy, which runs between observation and action; between episodes lerobot-record and lerobot-rollout
 stop to save the episode). A box counts as an episode only if the control loop ran on it: at least
-`MIN_EPISODE_STEPS` observations each followed by an action. So the observation lerobot-rollout takes at
-start-up and its return to the start pose at shutdown (one observation, then a burst of actions) make no
-episode, and the numbers of the counted boxes are the dataset's episode numbers 0, 1, 2, ... (a box that
-does not count is replaced by the next one under the same number: same pose, same content). `auto_next_s`
-(off by default) also starts a new box once the previous one has been released that long, for
-free-running use. Each counted box's content and fate are appended to `labels_path`.
+`MIN_EPISODE_STEPS` control steps, an observation followed by exactly one action before the next one (the
+control loops of lerobot-record and lerobot-rollout, 0.6 and 0.7, send one action per observation and
+record one frame per step). So the observation lerobot-rollout takes at start-up (no action) and its
+returns to the start pose (one observation, then a burst of actions) make no episode, while an episode of a
+single step (a cold policy on a busy CPU can spend a short `episode_time_s` on its first inference) counts;
+the numbers of the counted boxes are the dataset's episode numbers 0, 1, 2, ... (a box that does not count
+is replaced by the next one under the same number: same pose, same content). `auto_next_s` (off by
+default) also starts a new box once the previous one has been released that long, for free-running use.
+Each counted box's content and fate are appended to `labels_path`.
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ from ..sources.base import DEFAULT_SAMPLE_RATE
 from .world import JOINTS, World, drop_world, get_world
 
 log = logging.getLogger(__name__)
-MIN_EPISODE_STEPS = 2  # observation -> action steps that make a box an episode
+MIN_EPISODE_STEPS = 1  # control steps (one observation, then one action) that make a box an episode
 
 
 @RobotConfig.register_subclass("spectrobot_sim_so101")
@@ -82,8 +85,9 @@ class SpectrobotSimSO101(Robot):
     def _reset_episodes(self) -> None:
         self._last_action: float | None = None
         self._done_since: float | None = None
-        self._observed = False  # an observation is waiting for its action
-        self._steps = 0  # observation -> action steps on the current box
+        self._observed = False  # an observation is open: the actions since it are counted
+        self._actions = 0  # actions since the open observation
+        self._steps = 0  # control steps on the current box: observations followed by exactly one action
         self._episodes = 0  # boxes counted as episodes so far: the next one's number
 
     @cached_property
@@ -145,6 +149,14 @@ class SpectrobotSimSO101(Robot):
             raise DeviceNotConnectedError(f"{self} is not connected")
         return self.world
 
+    def _close_step(self) -> None:
+        """Settle the open observation: followed by exactly one action it was a control step; followed by
+        none (a start-up observation) or by a burst (a return to the start pose) it was not."""
+        if self._observed and self._actions == 1:
+            self._steps += 1
+        self._observed = False
+        self._actions = 0
+
     def _new_box_if_due(self, world: World) -> None:
         """Start a new box after a pause (or a finished one, with auto_next_s), and drive the world to now."""
         now = time.monotonic()
@@ -176,6 +188,7 @@ class SpectrobotSimSO101(Robot):
 
     def get_observation(self) -> dict[str, Any]:
         world = self._require_world()
+        self._close_step()  # before a new box: the last step belongs to the old one
         self._new_box_if_due(world)
         q = world.joints()
         obs: dict[str, Any] = {f"{j}.pos": float(v) for j, v in zip(JOINTS, q, strict=True)}
@@ -192,12 +205,12 @@ class SpectrobotSimSO101(Robot):
         world.sync()
         self._last_action = time.monotonic()
         if self._observed:
-            self._steps += 1
-            self._observed = False
+            self._actions += 1
         return {f"{j}.pos": float(v) for j, v in zip(JOINTS, target, strict=True)}
 
     def disconnect(self) -> None:
         world = self._require_world()
+        self._close_step()
         self._finish_episode(world)
         world.episode = None
         for cam in self.cameras.values():

@@ -23,11 +23,11 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from ..episodes import CONTENT_CLASSES as CLASSES
 from ..sources.base import DEFAULT_SAMPLE_RATE
-from .vibration import CONTENTS, Rattle, SensorSynth
+from .vibration import Rattle, SensorSynth
 
 JOINTS = ("shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll", "gripper")
-CLASSES = tuple(CONTENTS)  # ("empty", "1_spacer", "7_spacers", "7_nuts")
 L1, L2, L3, SHOULDER_Z = 0.116, 0.135, 0.10, 0.10  # link lengths and shoulder height, m
 BIN_PAN_DEG = {"empty": 80.0, "1_spacer": 50.0, "7_spacers": -50.0, "7_nuts": -80.0}
 BIN_R, BIN_RADIUS = 0.21, 0.055

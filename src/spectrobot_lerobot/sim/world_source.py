@@ -38,6 +38,7 @@ class SimWorldSourceConfig(SourceConfig):
     channel: int | str = 0  # the gripper has one sensor: 0 ('gripper')
 
     backend = "spectrobot_lerobot.sim.world_source:SimWorldSource"
+    address_field = "world"
 
     def problems(self) -> list[str]:
         problems = super().problems()

@@ -21,19 +21,29 @@ from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Callable, Hashable, Mapping
 from dataclasses import dataclass, field
+from types import ModuleType
 from typing import Any, ClassVar
 
 import draccus
 import numpy as np
 
 from ..checks import number_problem
-from ..errors import SourceConfigError, SourceLostError
+from ..errors import SourceConfigError, SourceLostError, SourceSdkMissingError
 
 log = logging.getLogger(__name__)
 
 DEFAULT_SAMPLE_RATE = 20_000.0  # S/s: the paper's reference condition
 RATE_TOLERANCE = 1e-3  # 0.1 %: beyond it a spectrogram's frequency axis would be visibly wrong
 MAX_SAMPLE_RATE = 10e6
+
+
+def import_sdk(module: str, kind: str, what: str, install_hint: str) -> ModuleType:
+    """A backend's optional SDK, imported when first needed; SourceSdkMissingError naming the source type, the
+    SDK and what to install when it (or, an OSError, its native library) is missing."""
+    try:
+        return importlib.import_module(module)
+    except (ImportError, OSError) as exc:
+        raise SourceSdkMissingError(f"source type {kind!r} needs {what}: {install_hint} ({exc})") from exc
 
 
 def rates_differ(actual: float, wanted: float) -> bool:
@@ -76,6 +86,12 @@ class SourceConfig(draccus.ChoiceRegistry, abc.ABC):
     chain: ClassVar[str] = "daq"
     #: the highest rate the backend can deliver, for the config check
     max_rate: ClassVar[float] = MAX_SAMPLE_RATE
+    #: what to install for the backend's SDK (empty: nothing beyond this package)
+    install_hint: ClassVar[str] = ""
+    #: why `find()` may list nothing, and what to try
+    nothing_found: ClassVar[str] = "no device answered"
+    #: the field naming the device, kept in a config snippet even at its default (None: no such field)
+    address_field: ClassVar[str | None] = None
 
     @property
     def type(self) -> str:
@@ -120,6 +136,22 @@ class SourceConfig(draccus.ChoiceRegistry, abc.ABC):
 def source_types() -> dict[str, type[SourceConfig]]:
     """Every registered source type (the backends' configs), by name."""
     return dict(SourceConfig.get_known_choices())  # type: ignore[attr-defined]
+
+
+def source_names() -> list[str]:
+    """The registered source types' names, in registration order."""
+    return list(source_types())
+
+
+def channel_index(channel: str | int, count: int, prefixes: tuple[str, ...] = ()) -> int | None:
+    """A channel given as 0..count-1, or as text such as '3' or 'ch3' (any case, spaces stripped; each
+    prefix in `prefixes` removed in turn): its index, or None when it names none (each backend says why)."""
+    if isinstance(channel, bool):
+        return None
+    text = str(channel).strip().lower()
+    for prefix in prefixes:
+        text = text.removeprefix(prefix)
+    return int(text) if text.isdigit() and int(text) < count else None
 
 
 @dataclass(frozen=True)
@@ -408,7 +440,8 @@ class Source(ABC):
     @classmethod
     def find(cls) -> list[dict[str, Any]]:
         """What this backend can reach right now, one dict per device/channel, for `find_cameras()`.
-        Each dict has at least `type`, `source`, `id`, and a `config` mapping ready for the camera."""
+        Each dict has at least `id`, `name` and `settings`: the source's settings as a camera's `source:`
+        mapping (with its `type`), ready to use. SourceSdkMissingError when the backend's SDK is missing."""
         return []
 
 

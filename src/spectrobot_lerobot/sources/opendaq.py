@@ -16,15 +16,11 @@ when it does, the gap counted from the ticks. Every failure is reported as a new
 no traceback grows while a fault lasts.
 
 Device connections are kept: the last camera leaving a device drops its readers but leaves the device
-in the shared Instance, and the next connect to the same connection string reuses it (when it is still
-connected). SDK 3.40.3 leaks three fds (an asio io_context: epoll, eventfd, timerfd) on every
-`remove_device` of a native-configuration (daq.nd://) device, so removing and re-adding would exhaust a
-1024-fd process after ~340 connect/disconnect cycles; `close_idle_devices()` removes the kept ones.
+in the shared Instance for the next connect (opendaq_pool.py, with SDK 3.40.3's fd leak that this avoids).
 """
 
 from __future__ import annotations
 
-import atexit
 import logging
 import os
 import re
@@ -40,6 +36,7 @@ import numpy as np
 from ..errors import SourceConfigError, SourceConnectionError, SourceLostError, StreamFormatError
 from . import opendaq_properties as props
 from .base import DEFAULT_SAMPLE_RATE, ChannelInfo, Source, SourceConfig, SourceSpec, rates_differ
+from .opendaq_pool import INSTALL_HINT, close_device, open_device, sdk, shared_instance
 
 log = logging.getLogger(__name__)
 
@@ -60,143 +57,8 @@ FIND_ENV = "SPECTROBOT_OPENDAQ_CONNECTIONS"
 #: audio device may block when opened, and it is no vibration sensor chain).
 FIND_PREFIXES = ("daq.nd", "daq.ns", "daq.lt", "daq.ws", "daq.opcua", "daqref")
 FIND_TIMEOUT_S = 5.0
-#: The SDK's own log level (Trace, Debug, Info, Warn, Error, Critical, Off); default Critical.
-LOG_LEVEL_ENV = "SPECTROBOT_OPENDAQ_LOG_LEVEL"
 CONNECTION_EXAMPLES = "'daq.nd://192.168.1.20', 'daq.ns://192.168.1.20:7420' or 'daqref://device0'"
 _CONNECTION_RE = re.compile(r"^[A-Za-z][A-Za-z0-9.+-]*://[^\s]+$")
-
-
-class OpenDAQMissingError(ImportError):
-    """The optional `opendaq` SDK is not installed."""
-
-
-def _sdk() -> Any:
-    try:
-        import opendaq
-    except ImportError as exc:
-        raise OpenDAQMissingError(
-            "source: {type: opendaq} needs the openDAQ SDK: pip install 'lerobot_camera_spectrobot[opendaq]'"
-        ) from exc
-    return opendaq
-
-
-# ---- one Instance per process, and its device connections ---------------------------------------
-# The Instance lives as long as the process once made: with SDK 3.40.3 each Instance leaves 4 native
-# worker threads behind when it is dropped. Its devices are kept too (see the module doc): a device
-# whose last user leaves stays added, idle (no readers, so nothing streams), for the next connect.
-@dataclass
-class _HeldDevice:
-    device: Any
-    users: int = 0
-
-
-_instance_lock = threading.Lock()
-_instance: Any = None
-_devices: dict[str, _HeldDevice] = {}  # connection string -> device, in use or idle
-_connection_locks: dict[str, threading.Lock] = {}  # one add_device at a time per connection string
-_removals = 0  # devices removed from the Instance so far
-
-
-def shared_instance() -> Any:
-    """The process's openDAQ Instance, made on first use."""
-    global _instance
-    with _instance_lock:
-        if _instance is None:
-            sdk = _sdk()
-            builder = sdk.InstanceBuilder()
-            # the SDK logs every reconnection attempt to stdout; faults reach the user as exceptions instead
-            level = os.environ.get(LOG_LEVEL_ENV, "Critical")
-            builder.global_log_level = getattr(sdk.LogLevel, level, sdk.LogLevel.Critical)
-            _instance = builder.build()
-        return _instance
-
-
-def device_connected(device: Any) -> bool:
-    """Whether every link of the device (configuration, streaming) reports Connected."""
-    try:
-        statuses = device.connection_status_container.statuses
-        return all(str(v.name) == "Connected" for v in statuses.values())
-    except RuntimeError:
-        return False
-
-
-def open_device(connection: str) -> Any:
-    """The device for `connection`: the one already added (in use, or idle and still connected) or a
-    new one. Raises RuntimeError from the SDK when it cannot be opened. Pair with `close_device`."""
-    instance = shared_instance()
-    with _instance_lock:
-        lock = _connection_locks.setdefault(connection, threading.Lock())
-    with lock:  # one add_device per connection string at a time
-        with _instance_lock:
-            held = _devices.get(connection)
-        if held is not None:
-            up = device_connected(held.device)
-            with _instance_lock:
-                if _devices.get(connection) is held and (held.users or up):
-                    held.users += 1
-                    return held.device
-            _remove_device(connection, held)  # idle and down: a fresh connection is the quicker way back
-        held = _HeldDevice(_add_device(instance, connection), users=1)
-        with _instance_lock:
-            _devices[connection] = held
-        return held.device
-
-
-def _add_device(instance: Any, connection: str) -> Any:
-    try:
-        return instance.add_device(connection)
-    except RuntimeError as exc:
-        # An Instance holds one device per local id; an idle one kept from another connection string may
-        # have this one's (a device that moved to another address; test servers all share theirs)
-        if "same local ID already exists" not in str(exc) or not close_idle_devices():
-            raise
-    return instance.add_device(connection)
-
-
-def close_device(connection: str) -> None:
-    """One user less; the device stays added, idle, for the next `open_device`."""
-    with _instance_lock:
-        held = _devices.get(connection)
-        if held is not None:
-            held.users = max(0, held.users - 1)
-
-
-def close_idle_devices(connection: str | None = None) -> int:
-    """Remove the idle devices (or the one of `connection`) from the Instance, at the cost of SDK 3.40.3's
-    three leaked fds each; returns how many were removed. Runs at exit, before the SDK is torn down."""
-    with _instance_lock:
-        idle = [(c, h) for c, h in _devices.items() if h.users == 0 and connection in (None, c)]
-    return sum(_remove_device(c, h) for c, h in idle)
-
-
-atexit.register(close_idle_devices)
-
-
-def kept_devices() -> dict[str, int]:
-    """Added devices and their users (0: idle, kept for reuse), for tests and diagnostics."""
-    with _instance_lock:
-        return {c: h.users for c, h in _devices.items()}
-
-
-def removed_devices() -> int:
-    """Devices this process has removed from the Instance (SDK 3.40.3 leaks three fds for each)."""
-    with _instance_lock:
-        return _removals
-
-
-def _remove_device(connection: str, held: _HeldDevice) -> bool:
-    """Remove `held` if it is still the idle device of `connection` (a user may have taken it meanwhile)."""
-    global _removals
-    with _instance_lock:
-        if _devices.get(connection) is not held or held.users:
-            return False
-        del _devices[connection]
-        _removals += 1
-    try:
-        shared_instance().remove_device(held.device)
-    except RuntimeError as exc:
-        log.debug("removing %s: %s", connection, exc)
-    return True
 
 
 # ---- descriptors --------------------------------------------------------------------------------
@@ -240,8 +102,8 @@ def _event_descriptor(packet: Any, name: str) -> Any:
     value = params[name] if name in list(params.keys()) else None
     if value is None:
         return None
-    sdk = _sdk()
-    return sdk.IDataDescriptor.cast_from(value) if sdk.IDataDescriptor.can_cast_from(value) else None
+    daq = sdk()
+    return daq.IDataDescriptor.cast_from(value) if daq.IDataDescriptor.can_cast_from(value) else None
 
 
 # ---- the config ----------------------------------------------------------------------------------
@@ -257,6 +119,10 @@ class OpenDAQSourceConfig(SourceConfig):
     device_properties: dict[str, Any] = field(default_factory=dict)  # written to the device
 
     backend = "spectrobot_lerobot.sources.opendaq:OpenDAQSource"
+    install_hint = INSTALL_HINT
+    nothing_found = ("discovery found no openDAQ device (same network? mDNS allowed? name one: "
+                     "SPECTROBOT_OPENDAQ_CONNECTIONS=daq.nd://HOST)")
+    address_field = "connection"
 
     def problems(self) -> list[str]:
         problems = super().problems()
@@ -330,8 +196,8 @@ class OpenDAQSource(Source):
         try:
             return open_device(self.connection)
         except RuntimeError as exc:
-            sdk = _sdk()
-            prefixes = sorted(str(sdk.IDeviceType.cast_from(t).connection_string_prefix) + "://"
+            daq = sdk()
+            prefixes = sorted(str(daq.IDeviceType.cast_from(t).connection_string_prefix) + "://"
                               for t in shared_instance().available_device_types.values())
             raise SourceConnectionError(
                 f"openDAQ could not open connection={self.connection!r}: {exc}. Is the device on and "
@@ -349,7 +215,7 @@ class OpenDAQSource(Source):
     # ---- device-wide settings ----------------------------------------------------------------
     def _devices(self) -> list[Any]:
         """The connected device and every device below it (a gateway's root holds the real ones)."""
-        return [self._device, *self._device.get_devices(_sdk().RecursiveSearchFilter(_sdk().AnySearchFilter()))]
+        return [self._device, *self._device.get_devices(sdk().RecursiveSearchFilter(sdk().AnySearchFilter()))]
 
     def _owner_of(self, name: str) -> Any | None:
         return next((d for d in self._devices() if props.has_path(d, name)), None)
@@ -447,9 +313,9 @@ class OpenDAQSource(Source):
         if existing is not None:  # another camera on this signal: the base class counts its subscribers
             return self._info(existing)
         timing = self._wait_for_rate(signal)
-        sdk = _sdk()
-        reader = sdk.StreamReader(signal, value_type=sdk.SampleType.Float64,
-                                  domain_type=sdk.SampleType.Int64, skip_events=False)
+        daq = sdk()
+        reader = daq.StreamReader(signal, value_type=daq.SampleType.Float64,
+                                  domain_type=daq.SampleType.Int64, skip_events=False)
         state = _Channel(key, str(signal.local_id), signal, reader, timing, _unit_symbol(signal.descriptor))
         self._channels[key] = state
         self._last_samples = time.monotonic() + START_GRACE_S
@@ -524,7 +390,7 @@ class OpenDAQSource(Source):
         `available_count` stops at the next event, so a read of all of it normally empties the queue
         in two SDK calls; an event behind those samples is picked up by the next poll. With nothing
         available a 1-sample read still runs: that is how a pending event is seen."""
-        reader, status_event = state.reader, _sdk().ReadStatus.Event
+        reader, status_event = state.reader, sdk().ReadStatus.Event
         if reader is None:
             return 0
         received = 0
@@ -627,10 +493,7 @@ class OpenDAQSource(Source):
     def find(cls, connections: list[str] | None = None) -> list[dict[str, Any]]:
         """Reachable openDAQ devices (discovery plus `connections` and $SPECTROBOT_OPENDAQ_CONNECTIONS)
         and their sampled signals, each with a ready camera config."""
-        try:
-            instance = shared_instance()
-        except OpenDAQMissingError:
-            return []
+        instance = shared_instance()  # SourceSdkMissingError without the SDK: the finder says so
         targets = list(connections or [])
         targets += [c.strip() for c in os.environ.get(FIND_ENV, "").split(",") if c.strip()]
         try:
@@ -671,11 +534,9 @@ class OpenDAQSource(Source):
                 source = {"type": "opendaq", "connection": connection, "channel": str(s.local_id)}
                 if rate:
                     source["sample_rate"] = rate
-                config = {"type": "spectrobot", "source": source}
-                entries.append({"type": "spectrobot", "source": "opendaq", "id": f"{connection}#{s.local_id}",
-                                "name": f"{device.name} {s.name}", "connection": connection,
-                                "channel": str(s.local_id), "global_id": str(s.global_id),
-                                "sample_rate": rate, "unit": _unit_symbol(s.descriptor), "config": config})
+                entries.append({"id": f"{connection}#{s.local_id}", "name": f"{device.name} {s.name}",
+                                "connection": connection, "channel": str(s.local_id), "global_id": str(s.global_id),
+                                "sample_rate": rate, "unit": _unit_symbol(s.descriptor), "settings": source})
             return entries
         finally:
             close_device(connection)

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..checks import bool_problem, number_problem
 from ..errors import SourceConfigError
-from .base import DEFAULT_SAMPLE_RATE, ChannelInfo, SampleBlock, Source, SourceConfig, SourceSpec
+from .base import DEFAULT_SAMPLE_RATE, ChannelInfo, SampleBlock, Source, SourceConfig, SourceSpec, channel_index
 
 N_CHANNELS = 8
 MAX_RATE = 200_000.0
@@ -59,9 +59,8 @@ def noise_floor(seed: int, channel: int, start: int, n: int, sample_rate: float,
 
 def channel_number(channel: str | int) -> int:
     """0..7, or 'ch0'..'ch7'."""
-    text = str(channel).removeprefix("ch")
-    if not isinstance(channel, bool) and text.isdigit() and 0 <= int(text) < N_CHANNELS:
-        return int(text)
+    if (index := channel_index(channel, N_CHANNELS, ("ch",))) is not None:
+        return index
     raise SourceConfigError(f"source.channel={channel!r} is invalid for source type 'simulated': allowed "
                             f"0..{N_CHANNELS - 1} or 'ch0'..'ch{N_CHANNELS - 1}'")
 
@@ -203,6 +202,5 @@ class SimulatedSource(Source):
 
     @classmethod
     def find(cls) -> list[dict[str, Any]]:
-        return [{"type": "spectrobot", "source": "simulated", "id": f"simulated:ch{c}", "name": f"simulated ch{c}",
-                 "simulator": True, "config": {"type": "spectrobot", "source": {"type": "simulated", "channel": c}}}
-                for c in range(N_CHANNELS)]
+        return [{"id": f"simulated:ch{c}", "name": f"simulated ch{c}", "simulator": True,
+                 "settings": {"type": "simulated", "channel": c}} for c in range(N_CHANNELS)]

@@ -33,7 +33,25 @@ import numpy as np
 
 from ..checks import number_problem
 from ..errors import SourceConfigError, SourceConnectionError, SourceLostError
-from .base import ChannelInfo, SampleStorage, Source, SourceConfig, SourceSpec, contiguous_runs, open_sources
+from .base import (
+    ChannelInfo,
+    SampleStorage,
+    Source,
+    SourceConfig,
+    SourceSpec,
+    channel_index,
+    contiguous_runs,
+    open_sources,
+)
+from .portaudio import (
+    INSTALL_HINT,
+    close_stream,
+    portaudio,
+    refresh_devices,
+    resolve_device,
+    stream_opened,
+    supported_rates,
+)
 
 log = logging.getLogger(__name__)
 
@@ -44,105 +62,16 @@ MAX_RATE = 768_000.0  # the fastest audio interfaces; PortAudio refuses what the
 MAX_CHANNELS = 64
 DEFAULT_CHANNELS = 8  # opened when `channels` is not set: all inputs of a card, at most this many
 MAX_FULL_SCALE_V = 100.0
-STANDARD_RATES = (44_100, 48_000, 88_200, 96_000, 176_400, 192_000, 352_800, 384_000)
 LOST_AFTER_S = 0.5  # no callback for this long (a capture stream never pauses): the interface is gone
 FIRST_BLOCK_S = 2.0  # a stream's first block may take longer (a sound server filling its buffer)
 QUEUE_SECONDS = 2.0  # hand-over queue between PortAudio's thread and ours; beyond it frames are dropped
 CLOCK_WINDOW = 64  # callbacks whose ADC-time offsets estimate the stream clock (median: jitter-proof)
-INSTALL_HINT = ("pip install 'lerobot_camera_spectrobot[soundcard]' (the sounddevice package) and the PortAudio "
-                "library (Debian/Ubuntu: apt-get install libportaudio2)")
-
-
-# ---- PortAudio, lazily ------------------------------------------------------------------------------
-def portaudio() -> ModuleType:
-    """The `sounddevice` module; ImportError with the install hint when it or PortAudio is missing."""
-    try:
-        import sounddevice
-    except (ImportError, OSError) as exc:  # OSError: sounddevice is there but libportaudio is not
-        raise ImportError(f"source type 'soundcard' needs sounddevice and PortAudio: {INSTALL_HINT} ({exc})") from exc
-    return sounddevice
-
-
-_streams_lock = threading.Lock()
-_streams_open = 0  # PortAudio streams of this process opened through `stream_opened()`
-
-
-def stream_opened() -> None:
-    global _streams_open
-    with _streams_lock:
-        _streams_open += 1
-
-
-def stream_closed() -> None:
-    global _streams_open
-    with _streams_lock:
-        _streams_open = max(0, _streams_open - 1)
-
-
-def refresh_devices(sd: ModuleType) -> bool:
-    """Re-enumerate PortAudio's devices (PortAudio lists them once, at initialisation: an interface
-    plugged in later, or back in after a pull, is invisible until then). Only while none of our
-    streams is open, since re-initialising PortAudio closes every stream. True if it re-enumerated."""
-    with _streams_lock:
-        if _streams_open:
-            return False
-        sd._terminate()  # sounddevice's documented way to refresh the device list
-        sd._initialize()
-        return True
-
-
-def device_line(dev: Mapping[str, Any], kind: str = "input") -> str:
-    n = dev[f"max_{kind}_channels"]
-    return f"{dev['index']}: {dev['name']!r} ({n} {kind} channel{'s' if n != 1 else ''}, " \
-           f"default {dev['default_samplerate']:g} Hz)"
-
-
-def resolve_device(sd: ModuleType, device: int | str, kind: str = "input") -> dict[str, Any]:
-    """The PortAudio device `device` names: an index, 'default', an exact name, or a unique part of a
-    name (any case). SourceConnectionError listing the devices of that kind otherwise."""
-    devices = [dict(d) for d in sd.query_devices()]
-    usable = [d for d in devices if d[f"max_{kind}_channels"] > 0]
-    listing = "; ".join(device_line(d, kind) for d in usable) or "none"
-    text = str(device).strip()
-    if text.isdigit():
-        index = int(text)
-        match = [d for d in usable if d["index"] == index]
-    elif text.casefold() == "default":
-        index = sd.default.device[0 if kind == "input" else 1]
-        match = [d for d in usable if d["index"] == index]
-        if not match:
-            match = [d for d in usable if d["name"] == "default"]
-    else:
-        match = [d for d in usable if d["name"] == text] or [
-            d for d in usable if text.casefold() in d["name"].casefold()]
-    if len(match) == 1:
-        return match[0]
-    what = "matches several" if match else "matches no"
-    raise SourceConnectionError(
-        f"soundcard device={device!r} {what} {kind} device{'s' if match else ''}"
-        f"{': ' + '; '.join(device_line(d, kind) for d in match) if match else ''}; {kind} devices: {listing}. "
-        "Give the index or a unique part of the name (`spectrobot-find` lists them); an interface plugged in "
-        "just now appears once no soundcard stream is open")
-
-
-def supported_rates(sd: ModuleType, index: int, channels: int = 1, kind: str = "input") -> list[int]:
-    """The standard rates the device accepts (PortAudio opens it briefly for each)."""
-    check = sd.check_input_settings if kind == "input" else sd.check_output_settings
-    rates = []
-    for rate in STANDARD_RATES:
-        try:
-            check(device=index, channels=channels, dtype="float32", samplerate=rate)
-        except Exception:  # refused rate, busy device: not offered
-            continue
-        rates.append(rate)
-    return rates
 
 
 def parse_channel(channel: str | int) -> int:
     """0, 1, ... or 'ch0', 'in0' (any case)."""
-    text = str(channel).strip().lower().removeprefix("ch").removeprefix("in")
-    if not isinstance(channel, bool) and text.isdigit() and int(text) < MAX_CHANNELS:
-        return int(text)
+    if (index := channel_index(channel, MAX_CHANNELS, ("ch", "in"))) is not None:
+        return index
     raise SourceConfigError(f"source.channel={channel!r} is invalid for source type 'soundcard': give the input "
                             f"channel as 0..{MAX_CHANNELS - 1} (also 'ch0' or 'in0'), 0 is the first (left) input")
 
@@ -162,6 +91,10 @@ class SoundcardSourceConfig(SourceConfig):
     backend = "spectrobot_lerobot.sources.soundcard:SoundcardSource"
     chain = "soundcard"
     max_rate = MAX_RATE
+    install_hint = INSTALL_HINT
+    nothing_found = ("PortAudio lists no audio input (is the card plugged in? `python -m sounddevice` shows what "
+                     "PortAudio sees)")
+    address_field = "device"
 
     def problems(self) -> list[str]:
         problems = super().problems()
@@ -286,10 +219,7 @@ class SoundcardSource(Source):
 
     # ---- lifecycle ------------------------------------------------------------------------------------
     def _connect(self) -> None:
-        try:
-            sd = portaudio()
-        except ImportError as exc:
-            raise SourceConnectionError(str(exc)) from exc
+        sd = portaudio()
         self._sd = sd
         refresh_devices(sd)
         device = resolve_device(sd, self.spec.address)
@@ -326,10 +256,7 @@ class SoundcardSource(Source):
         stream, self._stream = self._stream, None
         self._closing = True
         if stream is not None:
-            try:
-                stream.close(ignore_errors=True)  # also stops it
-            finally:
-                stream_closed()
+            close_stream(stream)
         self._started = False
 
     # ---- channels -------------------------------------------------------------------------------------
@@ -434,10 +361,9 @@ class SoundcardSource(Source):
             hostapi = sd.query_hostapis(dev["hostapi"])["name"]
             detail = "in use by this process" if in_use else f"rates {', '.join(map(str, rates)) or 'unknown'} S/s"
             found.append({
-                "type": "spectrobot", "source": "soundcard", "id": f"soundcard:{dev['name']}",
+                "id": f"soundcard:{dev['name']}",
                 "name": f"{dev['name']} ({hostapi}, device {dev['index']}): {n} input channel{'s' if n != 1 else ''} "
                         f"(channel: 0..{n - 1}), default {rate:g} Hz, {detail}",
                 "channels": n, "rates": rates, "default_samplerate": rate,
-                "config": {"type": "spectrobot",
-                           "source": {"type": "soundcard", "device": dev["name"], "channel": 0, "sample_rate": rate}}})
+                "settings": {"type": "soundcard", "device": dev["name"], "channel": 0, "sample_rate": rate}})
         return found

@@ -25,6 +25,7 @@ import logging
 import os
 import random
 import select
+import struct
 import threading
 import time
 from collections import deque
@@ -35,9 +36,24 @@ from typing import Any
 import numpy as np
 
 from ..checks import bool_problem, number_problem, text_problem
-from ..errors import SourceConfigError, SourceConnectionError, SourceLostError
+from ..errors import (
+    DeviceNotConnectedError,
+    SourceConfigError,
+    SourceConnectionError,
+    SourceLostError,
+)
 from . import teensy_protocol as tp
-from .base import ChannelInfo, SampleStorage, Source, SourceConfig, SourceSpec, contiguous_runs, open_sources
+from .base import (
+    ChannelInfo,
+    SampleStorage,
+    Source,
+    SourceConfig,
+    SourceSpec,
+    channel_index,
+    contiguous_runs,
+    import_sdk,
+    open_sources,
+)
 
 log = logging.getLogger(__name__)
 
@@ -53,20 +69,13 @@ INSTALL_HINT = "pip install 'lerobot_camera_spectrobot[teensy]'"
 
 
 def _serial_module() -> Any:
-    try:
-        import serial
-    except ImportError as exc:
-        raise SourceConnectionError(f"source: {type: teensy} needs pyserial: {INSTALL_HINT}") from exc
-    return serial
+    return import_sdk("serial", "teensy", "pyserial", INSTALL_HINT)
 
 
 def parse_channel(channel: str | int) -> int:
     """0..7, or '3', 'ch3', 'AIN3' (any case)."""
-    text = str(channel).strip().lower().removeprefix("ain").removeprefix("ch")
-    if isinstance(channel, int) and not isinstance(channel, bool):
-        text = str(channel)
-    if not isinstance(channel, bool) and text.isdigit() and 0 <= int(text) < tp.ADC_CHANNELS:
-        return int(text)
+    if (index := channel_index(channel, tp.ADC_CHANNELS, ("ain", "ch"))) is not None:
+        return index
     raise SourceConfigError(f"source.channel={channel!r} is invalid for source type 'teensy': the ADS8688 has "
                             f"channels 0..{tp.ADC_CHANNELS - 1} (also 'ch0'..'ch7' or 'AIN0'..'AIN7')")
 
@@ -94,6 +103,10 @@ class TeensySourceConfig(SourceConfig):
     unipolar: bool = False  # 0..range instead of +-range
 
     backend = "spectrobot_lerobot.sources.teensy:TeensySource"
+    install_hint = INSTALL_HINT
+    nothing_found = ("no serial port answered the Teensy's HELLO (plugged in, flashed with "
+                     "firmware/teensy41_ads8688? name a port: SPECTROBOT_TEENSY_PORTS=/dev/ttyACM0)")
+    address_field = "port"
     chain = "teensy"
     max_rate = MAX_AGGREGATE_RATE
 
@@ -284,9 +297,10 @@ class TeensySource(Source):
                     link.send(tp.STOP)  # a device that stopped answering gets its STOP, unwaited
                 else:
                     self._command(tp.STOP)
-            except Exception as exc:  # a vanished device cannot be stopped; closing is all that is left
-                log.debug("teensy %s: STOP on disconnect failed: %s", self.port, exc)
-            self._close_link()
+            except (DeviceNotConnectedError, _LinkGone) as exc:  # a vanished device cannot be stopped
+                log.debug("teensy %s: STOP on disconnect failed: %s: %s", self.port, type(exc).__name__, exc)
+            finally:  # closing is all that is left, whatever went wrong
+                self._close_link()
 
     def _close_link(self) -> None:
         link, self._link = self._link, None
@@ -326,7 +340,7 @@ class TeensySource(Source):
             try:
                 self._restart(wanted)
             except Exception as exc:  # the device may be gone; the camera is leaving anyway
-                log.warning("teensy %s: could not drop channel %s: %s", self.port, key, exc)
+                log.warning("teensy %s: could not drop channel %s: %s: %s", self.port, key, type(exc).__name__, exc)
 
     def _check_aggregate(self, wanted: Mapping[int, int]) -> None:
         limit = float(self.hello.max_aggregate_rate) if self.hello else MAX_AGGREGATE_RATE
@@ -356,8 +370,9 @@ class TeensySource(Source):
                 try:
                     self._configure(sum(1 << ch for ch in old))
                     self._command(tp.START)
-                except Exception as exc:
-                    log.warning("teensy %s: could not restore channels %s: %s", self.port, sorted(old), exc)
+                except Exception as exc:  # the failure being raised says more; this one is logged
+                    log.warning("teensy %s: could not restore channels %s: %s: %s", self.port, sorted(old),
+                                type(exc).__name__, exc)
             raise
 
     def _configure(self, mask: int) -> tp.ConfigResult:
@@ -542,8 +557,8 @@ class TeensySource(Source):
                     if frame.msg_type == tp.REPLY | tp.HELLO and frame.counter == token:
                         reply = frame.reply()
                         return tp.parse_hello(reply.body) if reply.ok else None
-        except Exception as exc:  # anything odd on a port means "not ours"
-            log.debug("teensy probe of %s: %s", port, exc)
+        except (_LinkGone, ValueError, struct.error) as exc:  # an odd reply, or a port gone: not ours
+            log.debug("teensy probe of %s: %s: %s", port, type(exc).__name__, exc)
         finally:
             link.close()
         return None
@@ -572,9 +587,9 @@ class TeensySource(Source):
                 continue
             for ch in range(hello.adc_channels):
                 found.append({
-                    "type": "spectrobot", "source": "teensy", "id": f"teensy:{port}:AIN{ch}",
+                    "id": f"teensy:{port}:AIN{ch}",
                     "name": f"{hello.device_model} {hello.adc_model} AIN{ch} on {port} (firmware {hello.firmware})",
-                    "config": {"type": "spectrobot", "source": {"type": "teensy", "port": port, "channel": ch}}})
+                    "settings": {"type": "teensy", "port": port, "channel": ch}})
         return found
 
 

@@ -1,0 +1,114 @@
+"""Does a trained policy hold the control rate on the real-time simulated robot? (issue 20, item 7)
+
+1. Chunk inference: the policy's preprocessor, `select_action` on a freshly reset policy (so it computes a
+   whole chunk, as on every replan) and its postprocessor, timed on `--frames` observations of the
+   training dataset. Floor: median and p99 under one tick (1/fps).
+2. The control loop: `lerobot-rollout` of the policy on `spectrobot_sim_so101` for `--episodes` episodes
+   of `--episode_s`; the robot counts the observation -> action steps of every episode (its labels'
+   `steps`). Floor: the achieved rate, steps / episode_s, >= 99 % of fps in every episode.
+
+Run: .venv/bin/python benchmarks/bench_realtime.py POLICY_DIR DATASET_ROOT --work outputs/rt
+     [--tactile "{height: 64, n_fft: 512}"] [--top 48x64] [--episodes 2] [--episode_s 12]
+Exits 1 when a floor is not met. Run it on a quiet machine: it measures this CPU, not the code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from lerobot.datasets import LeRobotDataset
+
+from spectrobot_lerobot.analysis.predictor import load_policy
+from spectrobot_lerobot.episodes import read_episodes
+
+RATE_FLOOR = 0.99
+
+
+def inference_ms(policy_dir: Path, root: Path, frames: int) -> list[float]:
+    ds = LeRobotDataset("local/realtime", root=root)
+    policy, pre, post = load_policy(policy_dir, ds.meta, "cpu")
+    keys = list(policy.config.input_features)
+    picks = np.linspace(0, len(ds) - 1, frames + 5).astype(int)
+    times = []
+    with torch.inference_mode():
+        for n, index in enumerate(picks):
+            item = ds[int(index)]
+            obs = {k: item[k].unsqueeze(0) for k in keys} | {"task": [item["task"]]}
+            policy.reset()
+            start = time.perf_counter()
+            post(policy.select_action(pre(dict(obs))))
+            if n >= 5:  # the first calls warm up the allocator and the kernels
+                times.append((time.perf_counter() - start) * 1e3)
+    return times
+
+
+def rollout_rates(policy_dir: Path, work: Path, tactile: str, top: tuple[int, int], episodes: int,
+                  episode_s: float, fps: int) -> list[float]:
+    labels = work / "rollout" / "spectrobot_episodes.jsonl"
+    for old in (work / "rollout", work / "rollout_dataset"):
+        shutil.rmtree(old, ignore_errors=True)
+    command = [
+        str(Path(sys.executable).with_name("lerobot-rollout")), "--strategy.type=episodic",
+        "--robot.type=spectrobot_sim_so101",
+        f"--robot.cameras={{tactile: {{type: spectrobot, source: {{type: sim_world}}, {tactile.strip('{} ')}}}}}",
+        "--robot.box_spread=0", f"--robot.top_height={top[0]}", f"--robot.top_width={top[1]}",
+        f"--robot.labels_path={labels}", f"--policy.path={policy_dir}", "--policy.device=cpu",
+        "--dataset.repo_id=local/rollout_realtime", f"--dataset.root={work / 'rollout_dataset'}",
+        "--dataset.push_to_hub=false", "--dataset.single_task=Pick up the box, shake it, and put it in the bin",
+        f"--dataset.num_episodes={episodes}", f"--dataset.episode_time_s={episode_s}", "--dataset.reset_time_s=0",
+        f"--dataset.fps={fps}", "--play_sounds=false",
+    ]
+    env = os.environ | {"HF_HUB_OFFLINE": "1", "HF_HOME": str(work / "hf")}
+    log = work / "rollout.log"
+    with log.open("w") as out:
+        code = subprocess.run(command, env=env, stdout=out, stderr=subprocess.STDOUT, check=False).returncode
+    if code != 0:
+        raise SystemExit(f"lerobot-rollout failed (exit {code}); its output: {log}")
+    return [e.steps / episode_s for e in read_episodes([labels]) if e.steps is not None]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("policy", type=Path, help="a pretrained_model folder")
+    ap.add_argument("root", type=Path, help="the dataset the policy was trained on (for its features)")
+    ap.add_argument("--work", type=Path, default=Path("outputs/realtime"))
+    ap.add_argument("--tactile", default="{height: 64, n_fft: 512}", help="the camera settings it was trained with")
+    ap.add_argument("--top", default="48x64", help="top camera HEIGHTxWIDTH it was trained with")
+    ap.add_argument("--frames", type=int, default=200)
+    ap.add_argument("--episodes", type=int, default=2)
+    ap.add_argument("--episode_s", type=float, default=12.0)
+    ap.add_argument("--fps", type=int, default=30)
+    args = ap.parse_args()
+    top = tuple(int(v) for v in args.top.lower().split("x"))
+    args.work.mkdir(parents=True, exist_ok=True)
+    tick_ms = 1e3 / args.fps
+    failures = []
+
+    times = inference_ms(args.policy, args.root, args.frames)
+    median, p99 = statistics.median(times), float(np.percentile(times, 99))
+    print(f"chunk inference, {len(times)} observations, torch threads {torch.get_num_threads()}: "
+          f"median {median:.1f} ms, p99 {p99:.1f} ms, max {max(times):.1f} ms (one tick: {tick_ms:.1f} ms)")
+    if not (median < tick_ms and p99 < tick_ms):
+        failures.append("chunk inference is not under one tick")
+
+    rates = rollout_rates(args.policy, args.work, args.tactile, top, args.episodes, args.episode_s, args.fps)
+    shown = ", ".join(f"{r:.2f} Hz ({r / args.fps:.1%})" for r in rates)
+    print(f"lerobot-rollout, {len(rates)} episodes of {args.episode_s:g} s at {args.fps} fps: achieved {shown}")
+    if len(rates) != args.episodes or min(rates, default=0.0) < RATE_FLOOR * args.fps:
+        failures.append(f"the control rate is not >= {RATE_FLOOR:.0%} of fps in every episode")
+    for failure in failures:
+        print(f"FLOOR NOT MET: {failure}", file=sys.stderr)
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
