@@ -37,7 +37,7 @@ from .sources import SimulatedSourceConfig, SourceConfig
 from .sources.base import source_names, source_types
 
 SPECTROGRAM_FIELDS = ("n_fft", "f_min", "f_max", "db_min", "db_max", "window", "tukey_alpha", "width", "height")
-DEFAULT_DB_WINDOW = (-110.0, -40.0)
+DEFAULT_DB_WINDOW = (SpectrogramSettings.db_min, SpectrogramSettings.db_max)  # one definition: the DSP's
 MAX_FPS = 240
 MAX_WARMUP_S = 600.0
 MAX_DECIMATE = 64

@@ -138,10 +138,22 @@ def test_async_read_during_an_outage_raises_instead_of_returning_the_frame_from_
         cam.disconnect()
 
 
+def silence(cam: SpectrobotCamera) -> None:
+    """The source stays connected but delivers nothing; returns once the frames already on their way are
+    out (a block polled just before the swap can still make a frame a loaded host's tick publishes later)."""
+    cam._source._poll = lambda: cam._source._stop.wait(0.01)
+    for _ in range(50):
+        try:
+            cam.async_read(300)
+        except TimeoutError:
+            return
+    pytest.fail("frames kept coming after the source went silent")
+
+
 def test_disconnect_from_another_thread_ends_a_blocked_read_with_a_true_message(clean):
     cam = SpectrobotCamera(SpectrobotCameraConfig(width=32))
     cam.connect()
-    cam._source._poll = lambda: cam._source._stop.wait(0.01)  # silent: read() would wait 1 s
+    silence(cam)  # read() would wait 1 s
     errors: list[BaseException] = []
 
     def reader():
@@ -165,8 +177,8 @@ def test_a_silent_device_times_out_read_latest_after_max_age(clean):
     cam = SpectrobotCamera(SpectrobotCameraConfig(width=32))
     cam.connect()
     try:
-        cam._source._poll = lambda: cam._source._stop.wait(0.01)
-        time.sleep(0.35)
+        silence(cam)
+        time.sleep(0.05)
         with pytest.raises(TimeoutError, match="stopped delivering"):
             cam.read_latest(max_age_ms=300)
     finally:
@@ -227,7 +239,8 @@ def test_a_slow_opening_device_does_not_block_other_devices(monkeypatch, clean):
 @pytest.mark.slow
 @pytest.mark.timeout(120)
 def test_a_thousand_connect_disconnect_cycles_leak_nothing(clean):
-    cam = SpectrobotCamera(SpectrobotCameraConfig(width=16, height=16, n_fft=64))
+    # 240 fps: a cycle waits ~4 ms for its first frame instead of 33 (the leak check is the same)
+    cam = SpectrobotCamera(SpectrobotCameraConfig(width=16, height=16, n_fft=64, fps=240))
     threads, fds = threading.active_count(), open_fds()
     for _ in range(1000):
         cam.connect()

@@ -14,6 +14,8 @@ import os
 import shlex
 import sys
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, NoReturn
 
 import draccus
@@ -24,6 +26,14 @@ from .. import sim  # noqa: F401  (registers source type sim_world: every tool t
 from ..config import SpectrobotCameraConfig, config_error_message, strict_numbers
 from ..errors import DeviceNotConnectedError, SourceConfigError, StreamFormatError
 from ..sources.base import SourceConfig
+
+
+@dataclass
+class DatasetRef:
+    """A LeRobot dataset a tool reads, named as the stock scripts' --dataset.root and --dataset.repo_id."""
+
+    root: Path | None = None  # the dataset's folder (its --dataset.root)
+    repo_id: str = "local/dataset"  # its name (a local dataset is found by root; the name is only a label)
 
 
 class CliError(Exception):

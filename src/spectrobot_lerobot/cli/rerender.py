@@ -35,17 +35,11 @@ from ..dsp.decimate import lowpass
 from ..episodes import EPISODES_FILENAME
 from ..replay import Delivery, SessionRenderer, deliveries
 from ..sidecar import RawSession, read_sessions
-from .common import CliError, check_video_frames, parse_config, run_tool
+from .common import CliError, DatasetRef, check_video_frames, parse_config, run_tool
 from .sim_dataset import VideoConfig
 
 PROG = "spectrobot-rerender"
 PRESET_FIELDS = ("f_max", "db_min", "db_max", "sensitivity", "unit")
-
-
-@dataclass
-class DatasetRef:
-    root: Path | None = None  # the recorded dataset (its --dataset.root)
-    repo_id: str = "local/dataset"
 
 
 @dataclass

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..config import SpectrobotCameraConfig, camera_config
 from ..episodes import CONTENT_CLASSES, EPISODES_FILENAME, EpisodeLabel, read_episodes
-from .common import CliError, parse_config, run_tool
+from .common import CliError, DatasetRef, parse_config, run_tool
 
 PROG = "spectrobot-saliency"
 OCCLUDERS = ("blank", "mean")
@@ -41,15 +41,9 @@ class PolicyArgs:
 
 
 @dataclass
-class DatasetArgs:
-    root: Path | None = None  # the LeRobot dataset whose frames are analysed
-    repo_id: str = "local/shake_sort"
-
-
-@dataclass
 class SaliencyConfig:
     policy: PolicyArgs = field(default_factory=PolicyArgs)
-    dataset: DatasetArgs = field(default_factory=DatasetArgs)
+    dataset: DatasetRef = field(default_factory=DatasetRef)
     out: Path | None = None  # folder for saliency.json and the figures
     episodes: list[int] | None = None  # dataset episode numbers; default: all
     labels: Path | None = None  # episode labels (class, success); default: <dataset.root>/spectrobot_episodes.jsonl
