@@ -60,13 +60,14 @@ def test_streaming_equals_offline_and_psd_equals_scipy(seed):
     assert expected.shape == (s.height, s.width, 3) and expected.dtype == np.uint8
     np.testing.assert_array_equal(engine.image(), expected)
 
-    freqs, psd = spectrogram_psd(x, fs, **kw)
+    freqs, times, psd = spectrogram_psd(x, fs, **kw)
     window = ("tukey", kw["tukey_alpha"]) if kw["window"] == "tukey" else "hann"
-    f_ref, _, p_ref = scipy.signal.spectrogram(x, fs, window=window, nperseg=s.n_fft, noverlap=s.n_fft // 2,
+    f_ref, t_ref, p_ref = scipy.signal.spectrogram(x, fs, window=window, nperseg=s.n_fft, noverlap=s.n_fft // 2,
                                                detrend="constant", scaling="density")
     shown = min(p_ref.shape[1], s.width)
-    assert psd.shape == (len(freqs), shown)
+    assert psd.shape == (len(freqs), shown) and times.shape == (shown,)
     np.testing.assert_allclose(freqs, f_ref[s.band], rtol=1e-12)
+    np.testing.assert_allclose(times, t_ref[len(t_ref) - shown:], rtol=1e-12)
     if shown:
         np.testing.assert_allclose(psd, p_ref[s.band, p_ref.shape[1] - shown:], rtol=1e-9, atol=0)
 
@@ -206,12 +207,14 @@ def test_psd_equals_scipys_short_time_fft(seed):
     n = int(s.history * rng.uniform(0.3, 1.6)) + int(rng.integers(0, s.n_fft))
     t = np.arange(n) / fs
     x = 1e-4 * rng.standard_normal(n) + 3e-3 * np.sin(2 * np.pi * rng.uniform(0, fs / 2) * t) + 0.5
-    freqs, psd = spectrogram_psd(x, fs, **kw)
+    freqs, times, psd = spectrogram_psd(x, fs, **kw)
     sft = scipy.signal.ShortTimeFFT(s.window_values, hop=s.hop, fs=fs, fft_mode="onesided2X", scale_to="psd")
     p_ref = sft.spectrogram(x, detr="constant", p0=0, p1=(n - s.n_fft // 2) // s.hop, k_offset=s.n_fft // 2)
     p_ref = p_ref[:, :s.complete_columns(n)]  # the columns whose segment lies inside the samples
     shown = min(p_ref.shape[1], s.width)
     assert psd.shape == (len(freqs), shown)
     np.testing.assert_allclose(freqs, sft.f[s.band], rtol=1e-12)
+    t_ref = sft.t(n, p0=0, p1=(n - s.n_fft // 2) // s.hop, k_offset=s.n_fft // 2)[:s.complete_columns(n)]
+    np.testing.assert_allclose(times, t_ref[len(t_ref) - shown:], rtol=1e-12)
     if shown:
         np.testing.assert_allclose(psd, p_ref[s.band, p_ref.shape[1] - shown:], rtol=1e-9, atol=0)

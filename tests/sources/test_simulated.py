@@ -28,7 +28,7 @@ def test_signal_is_a_function_of_seed_channel_and_index_only():
 def test_levels_sit_inside_the_default_db_window(fs):
     x = SimulatedSignal(seed=0, sample_rate=fs).generate(0, 0, int(6 * fs))
     n_fft = 512 if fs == 20_000 else 4096
-    _, psd = spectrogram_psd(x, fs, n_fft=n_fft)
+    _, _, psd = spectrogram_psd(x, fs, n_fft=n_fft)
     db = 10 * np.log10(psd)
     floor, peak = np.median(db), db.max()
     assert -105 < floor < -95  # the noise floor is visible, not black

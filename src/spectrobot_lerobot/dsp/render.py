@@ -23,8 +23,9 @@ def _settings(sample_rate: float, n_fft: int, f_min: float, f_max: float | None,
 def spectrogram_psd(samples: np.ndarray, sample_rate: float, *, n_fft: int = _D.n_fft, f_min: float = _D.f_min,
                     f_max: float | None = _D.f_max, db_min: float = _D.db_min, db_max: float = _D.db_max,
                     window: str = _D.window, tukey_alpha: float = _D.tukey_alpha, width: int = _D.width,
-                    height: int = _D.height) -> tuple[np.ndarray, np.ndarray]:
-    """The PSD of exactly the columns and bins the image of `samples` shows.
+                    height: int = _D.height) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The PSD of exactly the columns and bins the image of `samples` shows, with both axes (as
+    `scipy.signal.spectrogram` returns them: frequencies, times, PSD).
 
     Parameters
     ----------
@@ -39,6 +40,8 @@ def spectrogram_psd(samples: np.ndarray, sample_rate: float, *, n_fft: int = _D.
     -------
     frequencies : ndarray, shape (bins,)
         Hz, ascending: the FFT bins inside [f_min, f_max].
+    times : ndarray, shape (columns,)
+        s from the first sample to the centre of each column's segment, oldest first (scipy's `t`).
     psd : ndarray, shape (bins, columns)
         One-sided PSD in unit^2/Hz, columns oldest first: at most `width`, fewer while `samples` is shorter
         than one image history (n_fft + (width - 1) * n_fft / 2 samples).
@@ -50,7 +53,8 @@ def spectrogram_psd(samples: np.ndarray, sample_rate: float, *, n_fft: int = _D.
     total = s.complete_columns(len(x))
     shown = min(total, s.width)
     psd = psd_columns(column_segments(x, s, total - shown, shown), s) if shown else np.empty((0, 0))
-    return s.frequencies[s.band], psd.reshape(shown, -1).T
+    times = (np.arange(total - shown, total) * s.hop + s.n_fft / 2) / s.sample_rate
+    return s.frequencies[s.band], times, psd.reshape(shown, -1).T
 
 
 def render_spectrogram(samples: np.ndarray, sample_rate: float, *, n_fft: int = _D.n_fft, f_min: float = _D.f_min,
@@ -76,7 +80,7 @@ def render_spectrogram(samples: np.ndarray, sample_rate: float, *, n_fft: int = 
         (columns before the array's start black).
     """
     s = _settings(sample_rate, n_fft, f_min, f_max, db_min, db_max, window, tukey_alpha, width, height)
-    _, psd = spectrogram_psd(samples, sample_rate, n_fft=n_fft, f_min=f_min, f_max=f_max, db_min=db_min,
+    _, _, psd = spectrogram_psd(samples, sample_rate, n_fft=n_fft, f_min=f_min, f_max=f_max, db_min=db_min,
                              db_max=db_max, window=window, tukey_alpha=tukey_alpha, width=width, height=height)
     imager = ColumnImager(s)
     pixels = np.zeros((s.height, s.width), dtype=np.uint8)
