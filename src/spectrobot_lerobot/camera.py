@@ -117,7 +117,7 @@ class SpectrobotCamera(Camera):
 
     def __str__(self) -> str:
         shown = f"channel {self.channel!r}" if len(self.channels) == 1 else f"channels {self.channels!r}"
-        return f"SpectrobotCamera({self.spec.kind} {self.spec.address}, {shown})"
+        return f"SpectrobotCamera({self.spec.type} {self.spec.address}, {shown})"
 
     @property
     def _sub(self) -> Subscription | None:
@@ -355,19 +355,19 @@ class SpectrobotCamera(Camera):
         """Every source each backend can reach now, as cameras (`found_camera`); a backend whose SDK is
         missing is skipped."""
         found: list[dict[str, Any]] = []
-        for kind, config_cls in source_types().items():
+        for source_type, config_cls in source_types().items():
             try:
-                found += [found_camera(kind, entry) for entry in config_cls.source_class().find()]
+                found += [found_camera(source_type, entry) for entry in config_cls.source_class().find()]
             except SourceSdkMissingError as exc:
-                log.info("spectrobot source %r unavailable: %s", kind, exc)
+                log.info("spectrobot source %r unavailable: %s", source_type, exc)
             except Exception as exc:  # one backend's failure must not hide the others
-                log.warning("spectrobot source %r: discovery failed: %s: %s", kind, type(exc).__name__, exc)
+                log.warning("spectrobot source %r: discovery failed: %s: %s", source_type, type(exc).__name__, exc)
         return found
 
 
-def found_camera(kind: str, entry: Mapping[str, Any]) -> dict[str, Any]:
+def found_camera(source_type: str, entry: Mapping[str, Any]) -> dict[str, Any]:
     """A device a backend's `find()` reached, as a camera: `type` spectrobot, `source` the backend's name, the
     backend's own fields, and `config`, the camera mapping ready for `--robot.cameras`."""
     fields = {key: value for key, value in entry.items() if key != "settings"}
-    return {"type": "spectrobot", "source": kind, **fields,
+    return {"type": "spectrobot", "source": source_type, **fields,
             "config": {"type": "spectrobot", "source": dict(entry["settings"])}}

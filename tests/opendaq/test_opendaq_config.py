@@ -66,7 +66,7 @@ def test_spec_puts_device_settings_in_the_spec_and_channel_settings_apart():
     config = source(connection=" daq.nd://127.0.0.1 ", device_properties={"GlobalSampleRate": 20000},
                     channel_properties={"Amplitude": 0.5})
     spec = config.spec()
-    assert (spec.kind, spec.address, config.channel) == ("opendaq", "daq.nd://127.0.0.1", "AI0")
+    assert (spec.type, spec.address, config.channel) == ("opendaq", "daq.nd://127.0.0.1", "AI0")
     assert spec.options["sample_rate"] == 20_000.0
     hash(tuple(spec.options.items()))  # device-wide options are hashable, so shares compare cleanly
     assert spec.options["device_properties"] == _freeze({"GlobalSampleRate": 20000})

@@ -6,8 +6,8 @@ import time
 
 import numpy as np
 import pytest
-from conftest import AlsaHome, tone_modules
 from scipy import signal
+from sound_fakes import AlsaHome, tone_modules
 
 from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig
 from spectrobot_lerobot.cli.listen import ListenConfig, main

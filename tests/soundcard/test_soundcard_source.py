@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import AlsaHome, tone_modules
+from sound_fakes import AlsaHome, tone_modules
 
 from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig, render_spectrogram
 from spectrobot_lerobot.config import camera_config
@@ -26,7 +26,7 @@ def test_the_config_decodes_as_a_camera_mapping_and_picks_the_soundcard_chain():
                                                                                           "soundcard")
     assert camera_config({"source": {"type": "soundcard", "device": 3}}).source.device == 3
     spec = cfg.source.spec()
-    assert (spec.kind, spec.address, dict(spec.options)) == ("soundcard", "USB Audio",
+    assert (spec.type, spec.address, dict(spec.options)) == ("soundcard", "USB Audio",
                                                              {"sample_rate": 96000.0, "channels": None})
     # two cameras on two channels of one card: one connection (equal spec keys and options)
     other = SoundcardSourceConfig(device="USB Audio", channel=0, sample_rate=96000)

@@ -54,7 +54,7 @@ class SimWorldSourceConfig(SourceConfig):
 
 
 class SimWorldSource(Source):
-    kind = "sim_world"
+    type = "sim_world"
     poll_interval_s = 0.005
 
     def _connect(self) -> None:

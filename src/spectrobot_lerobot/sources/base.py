@@ -37,13 +37,13 @@ RATE_TOLERANCE = 1e-3  # 0.1 %: beyond it a spectrogram's frequency axis would b
 MAX_SAMPLE_RATE = 10e6
 
 
-def import_sdk(module: str, kind: str, what: str, install_hint: str) -> ModuleType:
+def import_sdk(module: str, source_type: str, what: str, install_hint: str) -> ModuleType:
     """A backend's optional SDK, imported when first needed; SourceSdkMissingError naming the source type, the
     SDK and what to install when it (or, an OSError, its native library) is missing."""
     try:
         return importlib.import_module(module)
     except (ImportError, OSError) as exc:
-        raise SourceSdkMissingError(f"source type {kind!r} needs {what}: {install_hint} ({exc})") from exc
+        raise SourceSdkMissingError(f"source type {source_type!r} needs {what}: {install_hint} ({exc})") from exc
 
 
 def rates_differ(actual: float, wanted: float) -> bool:
@@ -207,18 +207,18 @@ class ChannelInfo:
 class SourceSpec:
     """Which device connection, and how to open it.
 
-    `kind` picks the backend; `address` identifies the connection (two specs with the same kind and
-    address share one source); `options` are the device-wide settings, which must agree between the
+    `type` picks the backend (its SourceConfig's type); `address` identifies the connection (two specs with
+    the same type and address share one source); `options` are the device-wide settings, which must agree between the
     cameras that share it.
     """
 
-    kind: str
+    type: str
     address: str
     options: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def key(self) -> tuple[str, str]:
-        return (self.kind, self.address)
+        return (self.type, self.address)
 
 
 class Subscription:
@@ -285,7 +285,7 @@ class Subscription:
 class Source(ABC):
     """One device connection with one reader thread. Backends implement the `_hooks`."""
 
-    kind: ClassVar[str]
+    type: ClassVar[str]  # the backend's name, as its SourceConfig's type
     #: How long the reader thread may take to notice a stop request; `_poll` must return this often.
     poll_interval_s: ClassVar[float] = 0.05
 
@@ -375,7 +375,7 @@ class Source(ABC):
     # ---- lifecycle (the registry calls these) --------------------------------------------------
     @property
     def name(self) -> str:
-        return f"{self.spec.kind} {self.spec.address}"
+        return f"{self.spec.type} {self.spec.address}"
 
     def open(self) -> None:
         self._connect()
@@ -477,7 +477,7 @@ def acquire_source(spec: SourceSpec, factory: Callable[[SourceSpec], Source]) ->
         if entry is not None:
             if dict(entry.source.spec.options) != dict(spec.options):
                 raise SourceConfigError(
-                    f"{spec.kind} {spec.address!r} is already open with settings "
+                    f"{spec.type} {spec.address!r} is already open with settings "
                     f"{dict(entry.source.spec.options)}; a second camera asked for {dict(spec.options)}. "
                     "Cameras sharing one device must agree on its device-wide settings.")
             entry.users += 1

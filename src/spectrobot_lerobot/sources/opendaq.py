@@ -168,7 +168,7 @@ class _Channel:
 class OpenDAQSource(Source):
     """One openDAQ device connection; cameras subscribe to its signals."""
 
-    kind = "opendaq"
+    type = "opendaq"
     poll_interval_s = 0.03
 
     # ---- lifecycle ---------------------------------------------------------------------------

@@ -143,7 +143,7 @@ class SimulatedSource(Source):
     """Eight synthetic channels, generated on the reader thread at the wall-clock rate (paced) or as
     fast as every subscriber has room for (unpaced: nothing is ever dropped)."""
 
-    kind = "simulated"
+    type = "simulated"
     poll_interval_s = 0.005
     block = 2048  # unpaced block size
 

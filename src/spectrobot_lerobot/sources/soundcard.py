@@ -176,7 +176,7 @@ class StreamClock:
 class SoundcardSource(Source):
     """One PortAudio input stream on one audio interface, shared by the cameras on its channels."""
 
-    kind = "soundcard"
+    type = "soundcard"
     poll_interval_s = 0.05
 
     def __init__(self, spec: SourceSpec) -> None:
@@ -349,7 +349,7 @@ class SoundcardSource(Source):
     def find(cls) -> list[dict[str, Any]]:
         sd = portaudio()
         refresh_devices(sd)
-        busy = {address for kind, address in open_sources() if kind == cls.kind}
+        busy = {address for type_, address in open_sources() if type_ == cls.type}
         found = []
         for dev in (dict(d) for d in sd.query_devices()):
             n = int(dev["max_input_channels"])

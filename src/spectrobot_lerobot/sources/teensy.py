@@ -215,7 +215,7 @@ class _Link:
 class TeensySource(Source):
     """A Teensy 4.1 running firmware/teensy41_ads8688 on one serial port."""
 
-    kind = "teensy"
+    type = "teensy"
     poll_interval_s = 0.02
 
     # ---- lifecycle --------------------------------------------------------------------------------
@@ -577,7 +577,7 @@ class TeensySource(Source):
 
     @classmethod
     def find(cls) -> list[dict[str, Any]]:
-        busy = {address for kind, address in open_sources() if kind == cls.kind}
+        busy = {address for type_, address in open_sources() if type_ == cls.type}
         found = []
         for port in cls.candidate_ports():
             if port in busy:
