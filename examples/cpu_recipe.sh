@@ -17,7 +17,8 @@
 # episodes 0..EPISODES-1.
 # The box always starts at the same pose (--box_spread=0): the claim under test is the tactile -> bin
 # decision, not visual grasping, and a CPU budget does not buy both.
-# The policy: ACT with LeRobot's default chunk (100 actions = 3.3 s), replanned every 10 steps (0.33 s).
+# The policy: ACT with a 20-action chunk (0.67 s), replanned every 10 steps (0.33 s): with LeRobot's default
+# 100, ACT does not learn the shake in this budget (benchmarks/bench_chunk_length.py).
 # One frame of joint positions tells where the arm is in the demonstrator's fixed timeline (the wrist roll
 # is its clock, the shake's circle its phase), so each replan continues the motion; no VAE (its KL collapses
 # on these demonstrations). Images only as large as the decision needs: tactile 64 x 224 (rows x time
@@ -52,7 +53,7 @@ stage "dataset: $EPISODES episodes -> $WORK/dataset"
 # 2. a reduced ACT
 ACT=(--policy.type=act --policy.device=cpu --policy.pretrained_backbone_weights=null --policy.push_to_hub=false
      --policy.dim_model=256 --policy.dim_feedforward=1024 --policy.n_encoder_layers=2 --policy.use_vae=false
-     --policy.chunk_size=100 --policy.n_action_steps=10
+     --policy.chunk_size=20 --policy.n_action_steps=10
      --policy.optimizer_lr=1e-4 --policy.optimizer_lr_backbone=1e-4)
 stage "train: $STEPS steps -> $WORK/train"
 if [ "$RESUME" = true ]; then
