@@ -245,9 +245,9 @@ class SoundcardSource(Source):
         try:
             stream = sd.InputStream(device=device["index"], channels=channels, samplerate=rate, dtype="float32",
                                     callback=self._callback, finished_callback=self._on_finished)
-        except Exception as exc:  # busy, vanished since the listing, refused settings
+        except (sd.PortAudioError, ValueError) as exc:  # busy, vanished since the listing, refused settings
             raise SourceConnectionError(f"soundcard {name!r}: PortAudio could not open the input stream "
-                                        f"({exc}); is another program using it?") from exc
+                                        f"({type(exc).__name__}: {exc}); is another program using it?") from exc
         stream_opened()
         self._stream = stream
         self.sample_rate = float(stream.samplerate)  # what it really runs at; the camera checks it
