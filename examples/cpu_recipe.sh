@@ -5,7 +5,7 @@
 # virtual environment as scripts/demo.sh does.
 #   examples/cpu_recipe.sh [WORKDIR]                       the docs/results.md run (2-core x86 CPU)
 #   EPISODES=8 STEPS=50 EVAL_EPISODES=2 examples/cpu_recipe.sh /tmp/r   a smoke run
-# Environment: EPISODES (100), STEPS (4000), SAVE_FREQ (1000), BATCH (8), EVAL_EPISODES (40), N_FFT (512: the
+# Environment: EPISODES (100), STEPS (3000), SAVE_FREQ (1000), BATCH (8), EVAL_EPISODES (40), N_FFT (512: the
 # paper's reference; 64: its short window), ROWS (64: the tactile image's frequency rows), TOP (48x64: the top
 # camera, HEIGHTxWIDTH), WORKERS (0: on 2 cores, data workers only compete with the model),
 # RESUME (false: true continues WORKDIR/train), EPISODE_S (12, seconds per demonstration), EPISODE_LENGTH
@@ -27,7 +27,7 @@ set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/../scripts/env.sh"
 cd "$ROOT"
 WORK="${1:-outputs/cpu_recipe}"
-EPISODES="${EPISODES:-100}" STEPS="${STEPS:-4000}" SAVE_FREQ="${SAVE_FREQ:-1000}"
+EPISODES="${EPISODES:-100}" STEPS="${STEPS:-3000}" SAVE_FREQ="${SAVE_FREQ:-1000}"
 EVAL_EPISODES="${EVAL_EPISODES:-40}" N_FFT="${N_FFT:-512}" WORKERS="${WORKERS:-0}" RESUME="${RESUME:-false}"
 BATCH="${BATCH:-8}" ROWS="${ROWS:-64}" TOP="${TOP:-48x64}"
 TOP_HEIGHT="${TOP%x*}" TOP_WIDTH="${TOP#*x}"
