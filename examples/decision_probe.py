@@ -56,12 +56,13 @@ def main() -> None:
         raise SystemExit(f"--before={args.before}: the policy's chunk ({steps} steps) ends before the carry starts")
     mean, std = (np.asarray(ds.meta.stats["action"][k], dtype=np.float64)[0] for k in ("mean", "std"))
     names, pans = list(BIN_PAN_DEG), np.array(list(BIN_PAN_DEG.values()))
+    actions = np.stack(ds.hf_dataset.with_format("numpy")["action"])  # the demonstrator's, without decoding video
     rows = []
     for ep in range(min(args.episodes, len(starts))):
         frame = starts[ep] + int(Plan.draw(args.expert_seed, ep).start("carry") * ds.fps) - args.before
         item = ds[frame]
-        start = float(ds[frame + args.before]["action"][0])  # the pan where the carry starts
-        expert = float(ds[min(frame + at, ends[ep] - 1)]["action"][0])
+        start = float(actions[frame + args.before, 0])  # the pan where the carry starts
+        expert = float(actions[min(frame + at, ends[ep] - 1), 0])
         way = (expert - start) / (BIN_PAN_DEG[labels[ep].true] - start)  # the fraction of the carry done at `at`
         refs = start + (pans - start) * way  # each bin's pan there
         obs = {k: item[k].unsqueeze(0) for k in keys} | {"task": [item["task"]]}

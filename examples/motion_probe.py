@@ -39,6 +39,7 @@ def main() -> None:
     starts = [int(i) for i in ds.meta.episodes["dataset_from_index"]]
     ends = [int(i) for i in ds.meta.episodes["dataset_to_index"]]
     mean, std = (np.asarray(ds.meta.stats["action"][k], dtype=np.float64) for k in ("mean", "std"))
+    actions = np.stack(ds.hf_dataset.with_format("numpy")["action"])  # the demonstrator's, without decoding video
     print(f"{'episode':>7} {'moment':<10} {'elbow sd plan':>13} {'expert':>7} {'corr':>6}  "
           "mean |plan - expert| per joint (deg)")
     for ep in range(min(args.episodes, len(starts))):
@@ -49,7 +50,7 @@ def main() -> None:
             item = ds[frame]
             obs = {k: item[k].unsqueeze(0) for k in keys} | {"task": [item["task"]]}
             chunk = predict(obs)[0].numpy()[:steps] * std + mean  # normalised units back to degrees
-            expert = np.array([ds[min(frame + k, ends[ep] - 1)]["action"].numpy() for k in range(steps)])
+            expert = actions[np.minimum(np.arange(frame, frame + steps), ends[ep] - 1)]
             corr = np.corrcoef(chunk[:, ELBOW], expert[:, ELBOW])[0, 1]
             error = " ".join(f"{e:5.1f}" for e in np.abs(chunk - expert).mean(axis=0))
             print(f"{ep:>7} {name:<10} {chunk[:, ELBOW].std():>13.1f} {expert[:, ELBOW].std():>7.1f} "
