@@ -369,14 +369,19 @@ def test_stream_fault(clean, row: StreamRow, plug):
             s.blocks += s.tap.read(timeout=0.05)  # past any burst of losses, then 20 clean frames more
             s.take(s.blocks[-1].end_index + 20 * SPF)
             time.sleep(0.1)  # the camera's frame clock catches up
-            stats = source.stats
+            info, stats = s.cam.frame_info, settled_stats(source)
+            assert info is not None
+            # each count against what the tap misses up to that count's own newest sample: the stream goes
+            # on meanwhile, and a loaded host can lose more after the tap's last read (a device overflow)
+            s.take(max(stats["index_end"], info.newest_index + 1))
+            assert info.lost_samples == missing_before(s, info.newest_index + 1)
+            assert stats["lost_samples"] == missing_before(s, stats["index_end"])
             offset = stats["stream_start_index"]  # the device restarts its count with each stream
             for part, device_offset in (([b for b in s.blocks if b.first_index < offset], 0),
                                         ([b for b in s.blocks if b.first_index >= offset], offset)):
                 if part:
                     assert_exact(part, 0, BIPOLAR_10V, device_offset)  # nothing invented, nothing misplaced
             assert {k: stats[k] for k in row.counters} == row.counters
-            assert s.cam.frame_info.lost_samples == stats["lost_samples"] == len(indices_missing(s))
             assert s.cam.read_latest().shape == (32, 32, 3)  # streaming: a fresh frame, no error
     finally:
         s.release_tap()
@@ -393,9 +398,21 @@ def test_stream_fault(clean, row: StreamRow, plug):
         assert stats["device_overflows"] == summary["overflow_events"]
 
 
-def indices_missing(s: Streaming) -> np.ndarray:
-    got = indices(s.blocks)
-    return np.setdiff1d(np.arange(got[-1] + 1), got)
+def missing_before(s: Streaming, end: int) -> int:
+    """How many of the indices 0 .. end - 1 the tap never received."""
+    return int(np.setdiff1d(np.arange(end), indices(s.blocks)).size)
+
+
+def settled_stats(source: TeensySource) -> dict:
+    """The source's counters, read until two reads agree: `stats` takes no lock (a frame-rate caller must
+    not wait on the reader), so one read can pair a frame's lost scans with the index before it."""
+    keys = ("lost_samples", "index_end")
+    before = source.stats
+    while True:
+        now = source.stats
+        if all(now[k] == before[k] for k in keys):
+            return now
+        before = now
 
 
 # ---- lifecycle ----------------------------------------------------------------------------------------

@@ -28,14 +28,17 @@ def make(tmp_path, gap: float = 0.25, **cams) -> tuple[SpectrobotSimSO101, Spect
     return robot, SpectrobotSimExpert(SpectrobotSimExpertConfig())
 
 
-def control_loop(robot, teleop, seconds: float) -> dict:
-    """LeRobot's record/rollout loop: observation, action, sleep to the next tick."""
+def control_loop(robot, teleop, seconds: float, steps: list[int] | None = None) -> dict:
+    """LeRobot's record/rollout loop: observation, action, sleep to the next tick. Each step adds 1 to
+    steps[-1], so a caller knows how many control steps a loaded host actually ran."""
     obs: dict = {}
     end = time.perf_counter() + seconds
     while time.perf_counter() < end:
         start = time.perf_counter()
         obs = robot.get_observation()
         robot.send_action(teleop.get_action())
+        if steps is not None:
+            steps[-1] += 1
         time.sleep(max(0.0, 1 / FPS - (time.perf_counter() - start)))
     return obs
 
@@ -78,31 +81,39 @@ def test_robot_with_expert_records_a_live_tactile_stream(tmp_path):
     assert [e.episode for e in read_episodes([tmp_path / "labels.jsonl"])] == [0]
 
 
-def record_like(robot, teleop, episodes: int) -> None:
-    """lerobot-record: episode loop, reset loop (same box), save pause; no reset after the last one."""
+def record_like(robot, teleop, episodes: int) -> list[int]:
+    """lerobot-record: episode loop, reset loop (same box), save pause; no reset after the last one.
+    Returns the control steps run on each box."""
+    steps: list[int] = []
     robot.connect()
     for k in range(episodes):
-        control_loop(robot, teleop, 1.0)
+        steps.append(0)
+        control_loop(robot, teleop, 1.0, steps)
         if k < episodes - 1:
-            control_loop(robot, teleop, 0.3)
+            control_loop(robot, teleop, 0.3, steps)
         time.sleep(0.5)  # save_episode
     robot.disconnect()
+    return steps
 
 
-def rollout_like(robot, teleop, episodes: int) -> None:
+def rollout_like(robot, teleop, episodes: int) -> list[int]:
     """lerobot-rollout: an observation at start-up, a pause (policy loading), episodes with save pauses,
-    then the return to the start pose (one observation, a burst of 50 Hz actions) and disconnect."""
+    then the return to the start pose (one observation, a burst of 50 Hz actions) and disconnect.
+    Returns the control steps run on each box."""
+    steps: list[int] = []
     robot.connect()
     start = {k: v for k, v in robot.get_observation().items() if k.endswith(".pos")}
     time.sleep(0.6)
     for _ in range(episodes):
-        control_loop(robot, teleop, 1.0)
+        steps.append(0)
+        control_loop(robot, teleop, 1.0, steps)
         time.sleep(0.5)
     robot.get_observation()
     for _ in range(25):
         robot.send_action(start)
         time.sleep(0.02)
     robot.disconnect()
+    return steps
 
 
 @pytest.mark.timeout(120)
@@ -111,13 +122,15 @@ def test_one_label_per_episode_numbered_like_the_dataset_even_under_load(tmp_pat
     robot, teleop = make(tmp_path)
     teleop.connect()
     try:
-        loop(robot, teleop, 3)
-        loop(robot, teleop, 1)  # reconnecting starts the numbering again, as a new dataset would
+        ran = loop(robot, teleop, 3)
+        ran += loop(robot, teleop, 1)  # reconnecting starts the numbering again, as a new dataset would
     finally:
         teleop.disconnect()
     labels = read_episodes([tmp_path / "labels.jsonl"])
     assert [e.episode for e in labels] == [0, 1, 2, 0]
-    assert all(e.steps >= 0.9 * FPS for e in labels)  # no phantom: the start-up observation and the return home
+    # each label counts exactly the control steps run on its box, however few a loaded host managed: the
+    # start-up observation and the return home add none
+    assert [e.steps for e in labels] == ran
 
 
 def test_a_robot_reconnects_to_the_same_world_its_camera_hears(tmp_path):
