@@ -154,12 +154,13 @@ def _open_error(port: str, exc: BaseException) -> SourceConnectionError:
 class _Link:
     """One open port plus its decoder: commands with tokens, frames out. I/O failures raise _LinkGone."""
 
-    def __init__(self, port: str, read_timeout: float) -> None:
+    def __init__(self, port: str) -> None:
         serial = _serial_module()
         self.port = port
         try:
-            # exclusive: a second process on the port (a probe, a viewer) would steal bytes from the stream
-            self.serial = serial.Serial(port, 115200, timeout=read_timeout, write_timeout=1.0, exclusive=True)
+            # exclusive: a second process on the port (a probe, a viewer) would steal bytes from the stream;
+            # timeout 0: read() never blocks, wait() (which wake() ends) does the waiting
+            self.serial = serial.Serial(port, 115200, timeout=0, write_timeout=1.0, exclusive=True)
         except (serial.SerialException, OSError, ValueError) as exc:
             raise _open_error(port, exc) from exc
         self.decoder = tp.FrameDecoder()
@@ -192,8 +193,12 @@ class _Link:
             if self._wake_w >= 0:
                 os.write(self._wake_w, b"\0")
 
-    def read(self) -> list[tp.Frame]:
-        """Frames decoded from what arrived within the read timeout."""
+    def read(self, timeout: float = 0.0) -> list[tp.Frame]:
+        """Frames decoded from what has arrived, after waiting up to `timeout` for it (0: what is there now;
+        a reader that saw the port readable may find its bytes taken by a command meanwhile, and must not
+        then wait on a stream that a STOP ended). A hang-up reads as readable and raises _LinkGone."""
+        if timeout > 0 and not self.wait(timeout):
+            return []
         ser = self.serial
         try:
             data = ser.read(max(1, ser.in_waiting))
@@ -258,7 +263,7 @@ class TeensySource(Source):
                 "channels": sorted(self._channels), "connected": link is not None}
 
     def _connect(self) -> None:
-        link = _Link(self.port, self.poll_interval_s)
+        link = _Link(self.port)
         self._link = link
         try:
             self.hello = self._handshake()
@@ -416,7 +421,7 @@ class TeensySource(Source):
             if time.monotonic() > deadline:
                 self._unresponsive = True
                 raise self._no_reply_error(name, timeout, stats.frames - frames, stats.bytes - received)
-            self._handle(link.read())
+            self._handle(link.read(self.poll_interval_s))
 
     def _no_reply_error(self, name: str, timeout: float, frames: int, received: int) -> SourceConnectionError:
         """Silence, another device's bytes, or a lost reply: three causes, three messages."""
@@ -546,14 +551,14 @@ class TeensySource(Source):
     def probe(cls, port: str, timeout: float = PROBE_TIMEOUT_S) -> tp.Hello | None:
         """The HELLO reply of the device on `port`, or None if nothing there speaks this protocol."""
         try:
-            link = _Link(port, 0.02)
+            link = _Link(port)
         except SourceConnectionError:
             return None
         try:
             token = link.send(tp.HELLO)
             deadline = time.monotonic() + timeout
             while time.monotonic() < deadline:
-                for frame in link.read():
+                for frame in link.read(0.02):
                     if frame.msg_type == tp.REPLY | tp.HELLO and frame.counter == token:
                         reply = frame.reply()
                         return tp.parse_hello(reply.body) if reply.ok else None
