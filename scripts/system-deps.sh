@@ -6,10 +6,12 @@
 #   build check of the Teensy firmware.
 # Installs what is missing when it can (root with apt-get), otherwise says what to install. Never fails.
 spectrobot_missing_packages() {
-  local missing=()
-  ldconfig -p 2>/dev/null | grep -qE 'libavutil\.so\.(56|57|58|59|60) ' || missing+=(libavutil57 libavcodec59 \
+  local missing=() libs
+  # the list read whole, then searched: `ldconfig -p | grep -q` under pipefail fails when grep stops early
+  libs="$(ldconfig -p 2>/dev/null || true)"
+  grep -qE 'libavutil\.so\.(56|57|58|59|60) ' <<< "$libs" || missing+=(libavutil57 libavcodec59 \
     libavformat59 libavdevice59 libavfilter8 libswscale6 libswresample4)
-  ldconfig -p 2>/dev/null | grep -q 'libportaudio\.so\.2 ' || missing+=(libportaudio2)
+  grep -q 'libportaudio\.so\.2 ' <<< "$libs" || missing+=(libportaudio2)
   if [ "${SPECTROBOT_TEST_DEPS:-0}" = "1" ]; then
     [ -e /usr/lib/x86_64-linux-gnu/alsa-lib/libasound_module_pcm_pulse.so ] \
       || [ -e /usr/lib/aarch64-linux-gnu/alsa-lib/libasound_module_pcm_pulse.so ] || missing+=(libasound2-plugins)
