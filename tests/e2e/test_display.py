@@ -1,6 +1,7 @@
 """Live display: a stock `lerobot-record` run with `--display_data=true` sends the tactile spectrogram to a
 rerun server (a real `rerun` process, recording to a file instead of a viewer), and what arrived is the
-image the dataset holds."""
+image the dataset holds. The run is a job of the session's lane (tests/conftest.py): this file, run as a
+script, makes it; the test reads what it left."""
 
 from __future__ import annotations
 
@@ -57,29 +58,26 @@ def received_tactile_images(rrd: Path) -> list[np.ndarray]:
     return images
 
 
-@pytest.mark.slow
-@pytest.mark.timeout(600)
-def test_a_record_run_with_display_on_sends_the_tactile_image_to_rerun(tmp_path: Path):
-    from lerobot.datasets import LeRobotDataset
-
+def display_run(work: Path) -> None:
+    """A rerun server saving what it receives to work/display.rrd, and one stock lerobot-record episode with
+    the display on, into work/dataset; the server stopped. Exits non-zero (its stderr says why) on failure."""
     port = free_port()
-    rrd = tmp_path / "display.rrd"
-    viewer = subprocess.Popen([str(BIN / "rerun"), "--bind", "127.0.0.1", "--port", str(port), "--save", str(rrd)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    viewer = subprocess.Popen([str(BIN / "rerun"), "--bind", "127.0.0.1", "--port", str(port), "--save",
+                               str(work / "display.rrd")], stdout=subprocess.DEVNULL, start_new_session=True)
     try:
         wait_for_port(port, 30)
-        env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_HOME": str(tmp_path / "hf")}
         out = subprocess.run(
             [str(BIN / "lerobot-record"), "--robot.type=spectrobot_sim_so101",
              "--robot.cameras={tactile: {type: spectrobot, source: {type: sim_world}}}",
              "--teleop.type=spectrobot_sim_expert", "--dataset.repo_id=local/display",
-             f"--dataset.root={tmp_path / 'dataset'}", "--dataset.push_to_hub=false", "--dataset.single_task=t",
+             f"--dataset.root={work / 'dataset'}", "--dataset.push_to_hub=false", "--dataset.single_task=t",
              "--dataset.num_episodes=1", "--dataset.episode_time_s=2", "--dataset.reset_time_s=0", "--dataset.fps=30",
              "--dataset.rgb_encoder.vcodec=h264", "--dataset.rgb_encoder.crf=0",
              "--dataset.rgb_encoder.pix_fmt=yuvj444p", "--play_sounds=false", "--display_data=true",
              "--display_ip=127.0.0.1", f"--display_port={port}"],
-            env=env, capture_output=True, text=True, timeout=300)
-        assert out.returncode == 0, out.stderr[-3000:]
+            capture_output=True, text=True, timeout=300)
+        if out.returncode != 0:
+            sys.exit(f"lerobot-record failed ({out.returncode}):\n{out.stderr[-3000:]}")
         time.sleep(1.0)  # the server writes what it received
     finally:
         os.killpg(viewer.pid, signal.SIGINT)
@@ -88,8 +86,20 @@ def test_a_record_run_with_display_on_sends_the_tactile_image_to_rerun(tmp_path:
         except subprocess.TimeoutExpired:
             os.killpg(viewer.pid, signal.SIGKILL)
             viewer.wait(5)
-    received = received_tactile_images(rrd)
-    dataset = LeRobotDataset("local/display", root=tmp_path / "dataset")
+
+
+LANE_JOBS = {"display_run": lambda work: {"argv": [sys.executable, __file__, str(work)], "timeout": 400}}
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+def test_a_record_run_with_display_on_sends_the_tactile_image_to_rerun(lane):
+    from lerobot.datasets import LeRobotDataset
+
+    job = lane["display_run"]
+    job.output()  # it succeeded
+    received = received_tactile_images(job.work / "display.rrd")
+    dataset = LeRobotDataset("local/display", root=job.work / "dataset")
     stored = [np.round(dataset[i]["observation.images.tactile"].numpy().transpose(1, 2, 0) * 255).astype(np.int16)
               for i in range(dataset.meta.total_frames)]
     assert len(received) >= 0.75 * len(stored), (len(received), len(stored))
@@ -99,3 +109,7 @@ def test_a_record_run_with_display_on_sends_the_tactile_image_to_rerun(tmp_path:
         best = min(np.abs(image.astype(np.int16) - frame).mean() for frame in stored)
         assert best < 3.0, best
         assert image.std() > 5
+
+
+if __name__ == "__main__":
+    display_run(Path(sys.argv[1]))

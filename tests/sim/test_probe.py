@@ -4,6 +4,7 @@ long windows hold the content when the bin is chosen, short windows do not, the 
 
 from __future__ import annotations
 
+import pickle
 import sys
 from pathlib import Path
 
@@ -19,10 +20,22 @@ PER_CLASS = 8
 pytestmark = pytest.mark.slow  # 32 simulated episodes
 
 
-@pytest.fixture(scope="module")
-def runs() -> list[dict]:
+def make_runs(work: Path) -> None:
+    """The probed episodes, to work/runs.pkl: made by this file run as a script, a job of the session's lane
+    (tests/conftest.py), on the core the other tests leave free."""
     names = ("20k_nfft512", "20k_nfft64")
-    return [probe.run_episode((0, i, 20_000, names)) for i in range(4 * PER_CLASS)]
+    runs = [probe.run_episode((0, i, 20_000, names)) for i in range(4 * PER_CLASS)]
+    (work / "runs.pkl").write_bytes(pickle.dumps(runs))
+
+
+LANE_JOBS = {"probe_runs": lambda work: {"argv": [sys.executable, __file__, str(work)], "timeout": 300}}
+
+
+@pytest.fixture(scope="module")
+def runs(lane) -> list[dict]:
+    job = lane["probe_runs"]
+    job.output()  # it succeeded
+    return pickle.loads((job.work / "runs.pkl").read_bytes())
 
 
 def accuracy(runs: list[dict], name: str, offset: int) -> float:
@@ -48,3 +61,7 @@ def test_the_top_camera_cannot_see_the_content(runs):
     labels = np.array([CLASSES.index(r["content"]) for r in runs])
     top = np.stack([r["top"][::4, ::4].reshape(-1) for r in runs]).astype(np.float32)
     assert probe.probe(top, labels) <= 0.5
+
+
+if __name__ == "__main__":
+    make_runs(Path(sys.argv[1]))
