@@ -10,7 +10,7 @@ source "$(dirname "${BASH_SOURCE[0]}")/env.sh"
 cd "$ROOT"
 export HF_HOME="${HF_HOME:-$(mktemp -d -t spectrobot-hf-XXXXXX)}"
 QUICK=(tests/dsp tests/sources tests/test_camera.py tests/test_channels.py tests/test_blank.py tests/test_sensors.py
-       tests/test_config.py tests/test_configs.py tests/teensy/test_teensy_decoder_fuzz.py tests/test_system_parts.py
+       tests/test_config.py tests/test_configs.py tests/teensy/test_teensy_decoder_fuzz.py tests/test_system_parts.py tests/test_layers.py
        -m "not slow")
 ARGS=()
 for arg in "$@"; do
