@@ -201,7 +201,7 @@ def _lane(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFacto
             for job in jobs.values():
                 job.done.set()  # one that never started (or could not) has returncode None
 
-    thread = threading.Thread(target=run_all, name="spectrobot-lane", daemon=True)
+    thread = threading.Thread(target=run_all, name="pytest-lane", daemon=True)
     thread.start()
     yield jobs
     with lock:
