@@ -3,8 +3,11 @@ an expert that is content-blind until its decision, and contents that only the v
 
 from __future__ import annotations
 
+import json
 import math
+import sys
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -164,15 +167,27 @@ def test_no_phase_has_an_acceleration_spike_beyond_twice_the_commanded_one(runs)
             assert measured[phase].max() <= allowed, (run.episode.index, name)
 
 
-def test_impacts_do_not_depend_on_the_control_rate():
-    counts: dict[tuple[float, str], list[int]] = {}
-    for fps in (30.0, 60.0):
+def impact_counts(work: Path) -> None:
+    """The strong impacts of 8 episodes at 30 and at 60 control steps a second, to work/counts.json: made by
+    this file run as a script, a job of the session's lane (tests/conftest.py)."""
+    counts: dict[str, list[int]] = {}
+    for fps in (30, 60):
         for index in range(8):
-            run = run_episode(index, fps=fps)
-            counts.setdefault((fps, run.episode.content), []).append(strong(run.impacts))
+            run = run_episode(index, fps=float(fps))
+            counts.setdefault(f"{fps} {run.episode.content}", []).append(strong(run.impacts))
+    (work / "counts.json").write_text(json.dumps(counts))
+
+
+LANE_JOBS = {"control_rate_counts": lambda work: {"argv": [sys.executable, __file__, str(work)], "timeout": 300}}
+
+
+def test_impacts_do_not_depend_on_the_control_rate(lane):
+    job = lane["control_rate_counts"]
+    job.output()  # it succeeded
+    counts = json.loads((job.work / "counts.json").read_text())
     for content in CLASSES:
-        a, b = np.mean(counts[(30.0, content)]), np.mean(counts[(60.0, content)])
-        assert abs(a - b) <= 0.25 * max(a, b) + 3, (content, counts[(30.0, content)], counts[(60.0, content)])
+        a, b = np.mean(counts[f"30 {content}"]), np.mean(counts[f"60 {content}"])
+        assert abs(a - b) <= 0.25 * max(a, b) + 3, (content, counts[f"30 {content}"], counts[f"60 {content}"])
 
 
 def test_the_contents_settle_during_the_hold_and_the_carry_does_not_rattle(runs):
@@ -323,3 +338,7 @@ def test_the_shakes_phase_is_a_linear_function_of_the_measured_joints():
     residual = np.abs(np.angle(np.exp(1j * (np.arctan2(*(x @ fit).T) - angle))))
     assert len(rows) > 200
     assert np.degrees(residual).mean() < 10 and np.degrees(residual).max() < 30, np.degrees(residual).max()
+
+
+if __name__ == "__main__":
+    impact_counts(Path(sys.argv[1]))
