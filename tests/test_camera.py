@@ -218,7 +218,7 @@ def test_the_first_frame_shows_a_full_history_at_once_when_the_source_has_it(cam
 class _NoPastSource(SimulatedSource):
     """A device that cannot hand over samples from before the subscription (most hardware)."""
 
-    def _past(self, key, samples):
+    def _history_blocks(self, key, samples):
         return []
 
     @classmethod

@@ -34,8 +34,9 @@ def sample_scaling(config: SpectrobotCameraConfig, source_unit: str) -> tuple[fl
     return None, source_unit
 
 
-class ChannelImager:
-    """One channel's samples (source indices and units) in, its grey spectrogram out."""
+class ChannelPlane:
+    """One channel's samples (source indices and units) in, its grey spectrogram out: one plane of the frame
+    (its StreamingSpectrogram's ColumnImager turns the columns into pixels)."""
 
     def __init__(self, config: SpectrobotCameraConfig, source_unit: str, name: str) -> None:
         self.name = name
@@ -91,7 +92,7 @@ class FrameMaker:
         self.config = config
         self.name = name
         self.settings = config.spectrogram_settings()
-        self.channels = [ChannelImager(config, unit, f"{name} channel {i}") for i, unit in enumerate(units)]
+        self.channels = [ChannelPlane(config, unit, f"{name} channel {i}") for i, unit in enumerate(units)]
         self.unit = self.channels[0].unit
         self.engine = self.channels[0].engine  # the first (or only) channel's engine
         shape = (self.settings.height, self.settings.width, 3)

@@ -66,7 +66,7 @@ class SimWorldSource(Source):
     def _disconnect(self) -> None:
         self.world.remove_listener(self._on_samples)
 
-    def _fill_history(self, sub: Subscription, samples: int) -> None:
+    def _history_fill(self, sub: Subscription, samples: int) -> None:
         """A world that has not yet produced a full image history idles (arm at rest, no box) for the
         missing time, as the sensor would have been running before the camera connected."""
         missing = samples - self.world.synth.index

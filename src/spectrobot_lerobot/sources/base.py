@@ -331,11 +331,11 @@ class Source(ABC):
         with self._lock:
             subs = list(self._subs.get(key, ()))
             if self._history.get(key):
-                self._remember(key, block)
+                self._history_keep(key, block)
         for sub in subs:
             sub.put(block)
 
-    def _remember(self, key: Hashable, block: SampleBlock) -> None:
+    def _history_keep(self, key: Hashable, block: SampleBlock) -> None:
         """Keep the newest `_history[key]` samples (whole blocks) for subscribers that join later."""
         ring = self._rings.setdefault(key, deque())
         if ring and block.first_index < ring[-1].end_index:
@@ -345,13 +345,13 @@ class Source(ABC):
         while len(ring) > 1 and ring[-1].end_index - ring[1].first_index >= keep:
             ring.popleft()
 
-    def _past(self, key: Hashable, samples: int) -> list[SampleBlock]:
+    def _history_blocks(self, key: Hashable, samples: int) -> list[SampleBlock]:
         """Blocks holding up to the newest `samples` samples already published on `key`, oldest first
         (called with `_lock` held). A source that can produce its past (a simulation) overrides it."""
         ring = self._rings.get(key, ())
         return [b for b in ring if b.end_index > ring[-1].end_index - samples] if ring else []
 
-    def _fill_history(self, sub: Subscription, samples: int) -> None:
+    def _history_fill(self, sub: Subscription, samples: int) -> None:
         """Called after `subscribe` (without `_lock`): a source that can make the missing part of a new
         subscriber's history now (a simulated world idling before its first box) does it here."""
         return None
@@ -403,11 +403,11 @@ class Source(ABC):
             sub = Subscription(self, info, max_samples=max(int(max_seconds * info.sample_rate), 2 * history))
             if history:
                 self._history[info.key] = max(self._history.get(info.key, 0), history)
-                for block in self._past(info.key, history):
+                for block in self._history_blocks(info.key, history):
                     sub.put(block)
             self._subs.setdefault(info.key, []).append(sub)
         if history:
-            self._fill_history(sub, history)
+            self._history_fill(sub, history)
         return sub
 
     def unsubscribe(self, sub: Subscription) -> None:

@@ -165,7 +165,7 @@ class SimulatedSource(Source):
     def _remove_channel(self, key: Hashable) -> None:
         pass
 
-    def _past(self, key: Hashable, samples: int) -> list[SampleBlock]:
+    def _history_blocks(self, key: Hashable, samples: int) -> list[SampleBlock]:
         """The signal is a function of the index: the `samples` before now are generated (the sensor
         "was running" before connect; before the source opened, at negative indices)."""
         start = self.produced - samples

@@ -396,7 +396,7 @@ class TeensySource(Source):
         with self._port():
             link = self._link
             if link is None:
-                raise self._gone() if self._lost else SourceConnectionError(f"teensy {self.port!r} is not open")
+                raise self._loss_error() if self._lost else SourceConnectionError(f"teensy {self.port!r} is not open")
             try:
                 token = link.send(command, payload)
                 self._expected[token] = command
@@ -405,7 +405,7 @@ class TeensySource(Source):
                 finally:
                     self._expected.pop(token, None)
             except _LinkGone as exc:
-                raise self._link_gone(exc.cause) from exc.cause
+                raise self._mark_lost(exc.cause) from exc.cause
             reply = self._replies.pop(token)
         if check and not reply.ok:
             raise SourceConfigError(f"teensy {self.port!r} refused {name}: {reply.reason}")
@@ -503,11 +503,11 @@ class TeensySource(Source):
         with self._io_lock:
             link = self._link
             if link is None:
-                raise self._gone() if self._lost else SourceLostError(f"teensy {self.port!r} is not connected")
+                raise self._loss_error() if self._lost else SourceLostError(f"teensy {self.port!r} is not connected")
             try:
                 frames = link.read() if readable else []
             except _LinkGone as exc:
-                raise self._link_gone(exc.cause) from exc.cause
+                raise self._mark_lost(exc.cause) from exc.cause
             self._handle(frames)
             if not frames and self._stream is not None:
                 self._check_frozen()
@@ -531,15 +531,16 @@ class TeensySource(Source):
                 f"{self._frame_period * 1e3:.0f} ms): the device froze or its USB link stalled; the port is still "
                 "open and streaming goes on if it recovers, else reset the Teensy and reconnect")
 
-    def _link_gone(self, cause: BaseException) -> SourceLostError:
-        """Close the vanished port; every later poll reports the loss (a new error each time, chained to
-        `cause`) until the camera reconnects."""
+    def _mark_lost(self, cause: BaseException) -> SourceLostError:
+        """Record the loss and close the vanished port; every later poll reports the loss (a new error each
+        time, chained to `cause`) until the camera reconnects."""
         self._close_link()
         self._lost = (f"teensy {self.port!r}: the device stopped answering ({cause}); unplugged? Reconnect the "
                       "camera after plugging it back in", cause)
-        return self._gone()
+        return self._loss_error()
 
-    def _gone(self) -> SourceLostError:
+    def _loss_error(self) -> SourceLostError:
+        """A new error for the loss _mark_lost() recorded (a fresh object per raise: no growing traceback)."""
         assert self._lost is not None
         message, cause = self._lost
         error = SourceLostError(message)
