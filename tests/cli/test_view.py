@@ -40,6 +40,25 @@ def test_the_figure_shows_the_frame_itself_on_axes_in_hz_and_seconds():
         assert abs(int(pixels[y, x, 0]) - int(frame[r, c, 0])) <= 1, (r, c)
 
 
+def test_a_video_frame_is_the_pixels_of_a_full_redraw():
+    # the video redraws only the image and its axes frame; each frame must still be the whole figure
+    cam = SpectrobotCamera(SpectrobotCameraConfig(n_fft=256))
+    cam.unit = "g"
+    rng = np.random.default_rng(1)
+    frames = [np.repeat(rng.integers(0, 256, (224, 224, 1), dtype=np.uint8), 3, axis=2) for _ in range(3)]
+    fig = figures.figure(7.5, 4.8, 80)
+    image = view.draw(fig, frames[0], cam, ViewConfig())
+    render = view.video_renderer(fig, image, cam)
+    fast = [render(f) for f in frames]
+    for frame, pixels in zip(frames, fast, strict=True):
+        full = figures.figure(7.5, 4.8, 80)
+        view.draw(full, frame, cam, ViewConfig())
+        differ = np.abs(pixels.astype(int) - figures.rgb(full)).max(axis=2)
+        # only where a tick mark's antialiased end meets the axes frame (blended in another order)
+        assert np.count_nonzero(differ) <= 20 and differ.max() <= 16, (np.count_nonzero(differ), differ.max())
+    assert not np.array_equal(fast[0], fast[1])  # each frame shows its own data
+
+
 def test_view_writes_a_png_without_a_display(tmp_path, monkeypatch, capsys):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)

@@ -88,6 +88,31 @@ def write_png(cam: SpectrobotCamera, cfg: ViewConfig, out: Path) -> None:
     figures.save(fig, out)
 
 
+def video_renderer(fig, image, cam: SpectrobotCamera):
+    """frame -> the figure's (h, w, 3) pixels showing it. The figure is laid out and drawn once; each frame
+    redraws only the image and the axes frame over it (a full redraw re-lays out every label: ~0.2 s a
+    frame). The pixels are a full redraw's, but where a tick mark's antialiased end meets the axes frame
+    (a few pixels a few levels apart: the two are blended in another order)."""
+    ax = image.axes
+    spines = list(ax.spines.values())
+    for artist in (image, *spines):  # left out of the full draw: the background holds everything else
+        artist.set_animated(True)
+    canvas = fig.canvas
+    canvas.draw()
+    fig.set_layout_engine("none")
+    background = canvas.copy_from_bbox(fig.bbox)
+
+    def render(frame: np.ndarray) -> np.ndarray:
+        image.set_data(figures.to_db(frame, cam.spectrogram))
+        canvas.restore_region(background)
+        ax.draw_artist(image)
+        for spine in spines:  # over the image, as a full draw does (antialiased edges blend once)
+            ax.draw_artist(spine)
+        return np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
+
+    return render
+
+
 def write_video(cam: SpectrobotCamera, cfg: ViewConfig, out: Path) -> int:
     """Exactly seconds x fps camera frames, then rendered into an H.264 (yuv420p) mp4."""
     import av
@@ -98,15 +123,15 @@ def write_video(cam: SpectrobotCamera, cfg: ViewConfig, out: Path) -> int:
     frames = [cam.read() for _ in tqdm(range(count), desc="recording", unit="frame", file=sys.stderr, disable=None)]
     fig = figures.figure(cfg.width_in, cfg.height_in, cfg.dpi)
     image = draw(fig, frames[0], cam, cfg)
-    first = figures.rgb(fig)
+    render = video_renderer(fig, image, cam)
+    first = render(frames[0])
     h, w = (first.shape[0] // 2) * 2, (first.shape[1] // 2) * 2  # yuv420p needs even sizes
     out.parent.mkdir(parents=True, exist_ok=True)
     with av.open(str(out), "w", options={"movflags": "faststart"}) as container:
         stream = container.add_stream("libx264", rate=fps, options={"crf": "18", "preset": "veryfast"})
         stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
         for frame in tqdm(frames, desc="encoding", unit="frame", file=sys.stderr, disable=None):
-            image.set_data(figures.to_db(frame, cam.spectrogram))
-            picture = av.VideoFrame.from_ndarray(figures.rgb(fig)[:h, :w], format="rgb24")
+            picture = av.VideoFrame.from_ndarray(render(frame)[:h, :w], format="rgb24")
             for packet in stream.encode(picture):
                 container.mux(packet)
         for packet in stream.encode():
