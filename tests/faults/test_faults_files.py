@@ -132,7 +132,8 @@ def test_render_attack(attack: Attack, tmp_path, capsys, monkeypatch):
     check(attack, exit_.value.code, captured.out, captured.err, tmp_path)
 
 
-SCRIPT_ROWS = ("npy channels first (3, 60000)", "empty WAV", "f_max 20000 on a 48 kS/s WAV", "--fps=0")
+# one refused input file and one refused setting as a real process (every row runs through main() above)
+SCRIPT_ROWS = ("empty WAV", "--fps=0")
 
 
 @pytest.mark.parametrize("name", SCRIPT_ROWS)
