@@ -48,7 +48,10 @@ def test_the_sidecar_keeps_every_opendaq_sample_and_the_gap(fresh_server, tmp_pa
     for part in (x[:start - first], x[start - first + n:]):
         assert len(part) > 1000 and not np.isnan(part).any()
         np.testing.assert_allclose(part[2:] + part[:-2], 2 * np.cos(w) * part[1:-1], atol=0.02)
-        assert np.abs(part).max() == pytest.approx(1.0, abs=0.01)
+        # its amplitude, from any three neighbours (x[k]^2 - x[k-1] x[k+1] = A^2 sin^2 w): the largest sample
+        # is not it, since 3 kHz at 20 kS/s visits only 20 phases and may miss the crest by 9 deg (0.988)
+        amplitude = np.sqrt(np.mean(part[1:-1] ** 2 - part[:-2] * part[2:])) / np.sin(w)
+        assert amplitude == pytest.approx(1.0, abs=0.01)
     renderer = SessionRenderer(session, session.config())
     made = deliveries([session])
     assert len(made) == len(delivered)
