@@ -439,6 +439,27 @@ def test_a_kept_device_whose_server_restarted_while_idle_connects_again(server: 
         cam.disconnect()
 
 
+def test_a_kept_device_seen_up_just_before_its_server_died_fails_as_a_connection_error(
+        server: OpenDAQServer, clean: Leftovers, monkeypatch: pytest.MonkeyPatch) -> None:
+    # the race of a loaded host: the pool checks the kept device (still Connected), the server dies, and the
+    # rate write meets the dead link; that is a lost connection, not a refused setting
+    from spectrobot_lerobot.sources import opendaq_pool
+
+    cam = camera(server.connection)
+    cam.connect()
+    cam.disconnect()
+    server.kill()
+    monkeypatch.setattr(opendaq_pool, "device_connected", lambda device: True)  # the pool's check only
+    start = time.monotonic()
+    with pytest.raises(SourceConnectionError) as caught:
+        cam.connect()
+    assert time.monotonic() - start < 5.0
+    assert str(caught.value) == _no_device().format(connection=server.connection)
+    assert kept_devices() == {}
+    monkeypatch.undo()
+    server.start()  # for the leftovers check and the fixture's stop
+
+
 def test_a_kept_device_whose_server_is_gone_fails_to_connect_in_time(server: OpenDAQServer,
                                                                      clean: Leftovers) -> None:
     cam = camera(server.connection)

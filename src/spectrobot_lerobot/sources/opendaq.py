@@ -36,7 +36,15 @@ import numpy as np
 from ..errors import SourceConfigError, SourceConnectionError, SourceLostError, StreamFormatError
 from . import opendaq_properties as props
 from .base import DEFAULT_SAMPLE_RATE, ChannelInfo, Source, SourceConfig, SourceSpec, rates_differ
-from .opendaq_pool import INSTALL_HINT, close_device, open_device, sdk, shared_instance
+from .opendaq_pool import (
+    INSTALL_HINT,
+    close_device,
+    close_idle_devices,
+    device_connected,
+    open_device,
+    sdk,
+    shared_instance,
+)
 
 log = logging.getLogger(__name__)
 
@@ -183,14 +191,24 @@ class OpenDAQSource(Source):
         self._last_status_check = 0.0
 
     def _connect(self) -> None:
-        self._device = self._open_device()
-        try:
-            device_properties = dict(self.spec.options.get("device_properties") or ())
-            self._apply_device_properties(device_properties)
-            self._write_rate(device_properties)
-        except BaseException:
-            self._disconnect()
-            raise
+        for fresh in (False, True):
+            self._device = self._open_device()
+            try:
+                device_properties = dict(self.spec.options.get("device_properties") or ())
+                self._apply_device_properties(device_properties)
+                self._write_rate(device_properties)
+                return
+            except SourceConfigError:
+                # a kept idle device whose server went away since it was checked: the write met a dead
+                # link, not a refusal; drop it and connect afresh, which then says what is wrong
+                stale = not fresh and not device_connected(self._device)
+                self._disconnect()
+                if not stale:
+                    raise
+                close_idle_devices(self.connection)
+            except BaseException:
+                self._disconnect()
+                raise
 
     def _open_device(self) -> Any:
         try:
