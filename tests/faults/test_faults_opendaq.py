@@ -211,11 +211,13 @@ def _restart(srv: OpenDAQServer) -> None:
     srv.start()
 
 
+# A restarted server is found again by the SDK's own reconnection, which retries about once a second:
+# 1.4 s measured on a quiet 2-core host, 2.03 s once with a CPU burner beside the suite; 3 s is the bound.
 STREAM_FAULTS = [
     StreamFault("server killed, then restarted", OpenDAQServer.kill, OpenDAQServer.start, SourceLostError,
-                re.escape(NOT_CONNECTED), notice_s=1.0, resume_s=2.0, min_lost_share=1.0),
+                re.escape(NOT_CONNECTED), notice_s=1.0, resume_s=3.0, min_lost_share=1.0),
     StreamFault("server stopped cleanly, then restarted", OpenDAQServer.stop, OpenDAQServer.start, SourceLostError,
-                re.escape(NOT_CONNECTED), notice_s=1.0, resume_s=2.0, min_lost_share=1.0),
+                re.escape(NOT_CONNECTED), notice_s=1.0, resume_s=3.0, min_lost_share=1.0),
     StreamFault("server frozen (SIGSTOP), then thawed", OpenDAQServer.freeze, OpenDAQServer.thaw, SourceLostError,
                 re.escape("openDAQ device '{connection}' sent no samples for ") + r"0\.[5-9] s",
                 notice_s=1.0, resume_s=2.0),
