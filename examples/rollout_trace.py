@@ -30,10 +30,7 @@ from spectrobot_lerobot.sim.expert import PHASE_NAMES, Plan, expert_action
 
 def phase_at(plan: Plan, t: float) -> str:
     """The demonstrator's phase at `t` s into the episode (the policy's own timeline may lag or lead it)."""
-    for name in reversed(PHASE_NAMES):
-        if t >= plan.start(name):
-            return name
-    return PHASE_NAMES[0]
+    return PHASE_NAMES[min(plan.phase_index(t), len(PHASE_NAMES) - 1)]
 
 
 def play(env: ShakeSortEnv, seed: int, expert_seed: int, act) -> dict:

@@ -84,6 +84,10 @@ class Plan:
         """Seconds after the box appeared at which `phase` begins."""
         return sum(self.durations[:PHASE_NAMES.index(phase)])
 
+    def phase_index(self, elapsed: float) -> int:
+        """The index in PHASES of the phase at `elapsed` s after the box appeared (len(PHASES): done)."""
+        return int(np.searchsorted(np.cumsum(self.durations), elapsed, side="right"))
+
     def end(self, phase: str) -> float:
         return self.start(phase) + self.durations[PHASE_NAMES.index(phase)]
 
@@ -137,7 +141,7 @@ def expert_point(ep: Episode, now: float, seed: int) -> tuple[float, ...]:
     durations = plan.durations
     ends = np.cumsum(durations)
     elapsed = now - ep.start_time
-    phase = int(np.searchsorted(ends, elapsed, side="right"))
+    phase = plan.phase_index(elapsed)
     if phase >= len(ends):
         return (*points[-1], 0.0)  # done: hold at home
     t = elapsed - (ends[phase - 1] if phase else 0.0)

@@ -191,10 +191,10 @@ class OpenDAQSource(Source):
         self._last_status_check = 0.0
 
     def _connect(self) -> None:
+        device_properties = dict(self.spec.options.get("device_properties") or ())
         for fresh in (False, True):
             self._device = self._open_device()
             try:
-                device_properties = dict(self.spec.options.get("device_properties") or ())
                 self._apply_device_properties(device_properties)
                 self._write_rate(device_properties)
                 return
