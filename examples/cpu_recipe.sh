@@ -9,7 +9,8 @@
 # paper's reference; 64: its short window), ROWS (64: the tactile image's frequency rows), TOP (48x64: the top
 # camera, HEIGHTxWIDTH), WORKERS (0: on 2 cores, data workers only compete with the model),
 # RESUME (false: true continues WORKDIR/train), EPISODE_S (12, seconds per demonstration), EPISODE_LENGTH
-# (360 eval steps), TRAIN_ARGS (more lerobot-train arguments; later ones win), EVAL_ARGS (more lerobot-eval
+# (360 eval steps), CAMERAS ("tactile": the cameras the policy sees; "tactile top" adds the top camera, which the
+# dataset always records), TRAIN_ARGS (more lerobot-train arguments; later ones win), EVAL_ARGS (more lerobot-eval
 # arguments, e.g. --policy.n_action_steps=1 --policy.temporal_ensemble_coeff=0.01), CONDITIONS ("tactile
 # blank"; add tactile_handover blank_handover with HANDOVER_S, a diagnostic: the expert hands the arm over that
 # long before its carry).
@@ -22,7 +23,8 @@
 # One frame of joint positions tells where the arm is in the demonstrator's fixed timeline (the wrist roll
 # is its clock, the shake's circle its phase), so each replan continues the motion; no VAE (its KL collapses
 # on these demonstrations). Images only as large as the decision needs: tactile 64 x 224 (rows x time
-# columns: the full 2.87 s of the reference window), top camera 48 x 64.
+# columns: the full 2.87 s of the reference window); the policy sees no top camera (the box always starts at
+# the same pose), because each camera costs a ResNet-18 pass: 18 ms of a 33 ms tick on one core of this CPU.
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/../scripts/env.sh"
 cd "$ROOT"
@@ -35,6 +37,7 @@ EPISODE_S="${EPISODE_S:-12}" EPISODE_LENGTH="${EPISODE_LENGTH:-360}" HANDOVER_S=
 read -r -a TRAIN_ARGS <<< "${TRAIN_ARGS:-}"
 read -r -a EVAL_ARGS <<< "${EVAL_ARGS:-}"
 read -r -a CONDITIONS <<< "${CONDITIONS:-tactile blank}"
+read -r -a CAMERAS <<< "${CAMERAS:-tactile}"
 LOG_FREQ=$(( STEPS / 50 > 0 ? STEPS / 50 : 1 ))
 export HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}" HF_HOME="${HF_HOME:-$WORK/hf}"
 TACTILE="{height: $ROWS, n_fft: $N_FFT}"
@@ -50,8 +53,22 @@ stage "dataset: $EPISODES episodes -> $WORK/dataset"
   spectrobot-sim-dataset --root="$WORK/dataset" --episodes="$EPISODES" --episode_time_s="$EPISODE_S" --camera="$TACTILE" \
     --box_spread=0 --top_height="$TOP_HEIGHT" --top_width="$TOP_WIDTH" --progress=false
 
-# 2. a reduced ACT
-ACT=(--policy.type=act --policy.device=cpu --policy.pretrained_backbone_weights=null --policy.push_to_hub=false
+# 2. a reduced ACT, on the joint positions and the cameras named in CAMERAS (shapes as recorded)
+FEATURES="$(python - "$WORK/dataset/meta/info.json" "${CAMERAS[@]}" <<'PY'
+import json, sys
+features = json.load(open(sys.argv[1]))["features"]
+def feature(key, kind):
+    if key not in features:
+        raise SystemExit(f"CAMERAS: the dataset has no {key} (its cameras: "
+                         f"{sorted(k.split('.')[-1] for k in features if k.startswith('observation.images.'))})")
+    shape = features[key]["shape"]
+    return {"type": kind, "shape": shape if kind == "STATE" else [shape[2], shape[0], shape[1]]}
+chosen = {"observation.state": feature("observation.state", "STATE")}
+chosen |= {f"observation.images.{name}": feature(f"observation.images.{name}", "VISUAL") for name in sys.argv[2:]}
+print(json.dumps(chosen))
+PY
+)"
+ACT=(--policy.type=act --policy.input_features="$FEATURES" --policy.device=cpu --policy.pretrained_backbone_weights=null --policy.push_to_hub=false
      --policy.dim_model=256 --policy.dim_feedforward=1024 --policy.n_encoder_layers=2 --policy.use_vae=false
      --policy.chunk_size=20 --policy.n_action_steps=10
      --policy.optimizer_lr=1e-4 --policy.optimizer_lr_backbone=1e-4)

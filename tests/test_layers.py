@@ -1,5 +1,5 @@
-"""The house rules of DESIGN.md on imports, checked on the source: `dsp/` imports numpy/scipy/cv2 (and the
-standard library) only; `sources/` never imports `dsp/`, nor LeRobot but through `errors.py`; nothing below
+"""The house rules of DESIGN.md on imports, checked on the source: `dsp/` imports numpy/scipy/cv2, the
+standard library and the package's leaf modules (`checks`, `limits`: standard library only) only; `sources/` never imports `dsp/`, nor LeRobot but through `errors.py`; nothing below
 `cli/` imports it; no import cycle among the package's modules, lazy imports (inside functions) included,
 since a lazy import that closes a cycle only hides it. And the numerics import on their own: no LeRobot,
 torch, camera or source comes with `spectrobot_lerobot.dsp`."""
@@ -16,6 +16,8 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "spectrobot_lerobot"
 PACKAGE = SRC.name
 DSP_MAY_IMPORT = {"numpy", "scipy", "cv2"}
+#: the package's leaf modules, standard library only, that every layer may import (dsp/ included)
+LEAVES = {f"{PACKAGE}.checks", f"{PACKAGE}.limits"}
 
 
 def module_name(path: Path) -> str:
@@ -78,8 +80,15 @@ def test_dsp_imports_numpy_scipy_cv2_and_the_standard_library_only():
         if ".dsp" not in name:
             return False
         if target.startswith(PACKAGE):
-            return not target.startswith(f"{PACKAGE}.dsp")
+            return not target.startswith(f"{PACKAGE}.dsp") and internal(target) not in LEAVES
         return top(target) not in DSP_MAY_IMPORT and top(target) not in sys.stdlib_module_names
+    assert violations(bad) == []
+
+
+def test_the_leaf_modules_import_the_standard_library_only():
+    def bad(name: str, target: str) -> bool:
+        return name in LEAVES and top(target) not in sys.stdlib_module_names | {"__future__"}
+    assert LEAVES <= set(MODULES)
     assert violations(bad) == []
 
 
@@ -131,7 +140,7 @@ def test_no_import_cycle_lazy_imports_included():
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]  # the check can fail
 
 
-@pytest.mark.parametrize("module", ["spectrobot_lerobot.dsp", "spectrobot_lerobot.checks"])
+@pytest.mark.parametrize("module", ["spectrobot_lerobot.dsp", *sorted(LEAVES)])
 def test_the_leaf_layers_import_on_their_own(module):
     heavy = ["lerobot", "torch", "spectrobot_lerobot.camera", "spectrobot_lerobot.config",
              "spectrobot_lerobot.sources.base", "spectrobot_lerobot.sim"]

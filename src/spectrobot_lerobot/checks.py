@@ -12,12 +12,22 @@ import math
 from typing import Any
 
 
+def is_finite_number(value: Any) -> bool:
+    """A finite int or float (a bool is not a number here)."""
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def is_whole_number(value: Any) -> bool:
+    """An int (not a bool, not 2.0)."""
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
 def number_problem(name: str, value: Any, low: float | None = None, high: float | None = None, *,
                    integer: bool = False, low_open: bool = False, unit: str = "") -> str | None:
     """`value` must be a finite number (an int when `integer`) in [low, high] ((low, high] when `low_open`)."""
     kind = "a whole number" if integer else "a number"
     bounds = _bounds(low, high, low_open, unit)
-    if isinstance(value, bool) or not isinstance(value, int | float) or (integer and not isinstance(value, int)):
+    if isinstance(value, bool) or not isinstance(value, int | float) or (integer and not is_whole_number(value)):
         return f"{name}={value!r} is invalid: it must be {kind}{bounds}"
     if not math.isfinite(value):
         return f"{name}={value!r} is invalid: it must be a finite number{bounds}"

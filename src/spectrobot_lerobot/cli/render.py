@@ -25,8 +25,8 @@ from tqdm import tqdm
 
 from ..config import MAX_FPS, SpectrobotCameraConfig
 from ..frames import FrameMaker
+from ..limits import MAX_SAMPLE_RATE
 from ..replay import push_known
-from ..sources.base import MAX_SAMPLE_RATE
 from ..sources.simulated import SimulatedSourceConfig
 from . import figures
 from .common import CliError, parse_config, run_tool

@@ -11,16 +11,17 @@ numpy's FFT transforms each row on its own, and the image step (image.py) uses e
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 from scipy.signal import get_window
 
+from ..checks import is_finite_number, is_whole_number, number_problem
+from ..limits import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
+
 WINDOWS = ("tukey", "hann")
 N_FFT_RANGE = (16, 65536)
-MIN_SAMPLE_RATE, MAX_SAMPLE_RATE = 100.0, 10e6  # S/s
 MAX_SPAN_S = 600.0  # seconds behind one image
 MAX_IMAGE = 4096  # pixels a side
 MAX_HISTORY = 1 << 24  # samples behind one image (the camera buffers twice that: 256 MiB of float64)
@@ -105,34 +106,25 @@ class SpectrogramSettings:
         return 0 if n_samples < self.n_fft else (n_samples - self.n_fft) // self.hop + 1
 
 
-def _finite(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def _whole(value: object) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
 def settings_problems(values: dict) -> list[str]:
     """Every invalid spectrogram setting in `values`, each message naming field, value and what is allowed.
     Every number must be finite and bounded (MAX_IMAGE pixels a side, MAX_HISTORY samples per image)."""
     problems: list[str] = []
     fs = values.get("sample_rate")
-    if not _finite(fs) or not MIN_SAMPLE_RATE <= fs <= MAX_SAMPLE_RATE:
-        problems.append(f"sample_rate={fs!r} is invalid: it must be a number of samples per second from "
-                        f"{MIN_SAMPLE_RATE:g} to {MAX_SAMPLE_RATE:g}")
+    if problem := number_problem("sample_rate", fs, MIN_SAMPLE_RATE, MAX_SAMPLE_RATE, unit="S/s"):
+        problems.append(problem)
         fs = None
     n_fft = values.get("n_fft")
     lo, hi = N_FFT_RANGE
-    if not _whole(n_fft) or not _is_power_of_two(n_fft) or not lo <= n_fft <= hi:
+    if not is_whole_number(n_fft) or not _is_power_of_two(n_fft) or not lo <= n_fft <= hi:
         problems.append(f"n_fft={n_fft!r} is invalid: it must be a power of two from {lo} to {hi} "
                         "(the paper uses 64 to 4096)")
         n_fft = None
     f_min, f_max = values.get("f_min", 0.0), values.get("f_max")
-    if not _finite(f_min) or f_min < 0:
-        problems.append(f"f_min={f_min!r} is invalid: it must be a finite number >= 0 Hz")
+    if problem := number_problem("f_min", f_min, 0.0, unit="Hz"):
+        problems.append(problem)
         f_min = None
-    if f_max is not None and not _finite(f_max):
+    if f_max is not None and not is_finite_number(f_max):
         problems.append(f"f_max={f_max!r} is invalid: it must be a finite number of Hz (or null: Nyquist)")
     elif fs is not None:
         top = fs / 2.0 if f_max is None else f_max
@@ -148,7 +140,7 @@ def settings_problems(values: dict) -> list[str]:
                                 f"(bin spacing {fs / n_fft:g} Hz): widen the band or raise n_fft")
     db_min, db_max = values.get("db_min"), values.get("db_max")
     bad_db = [f"{name}={v!r}" for name, v in (("db_min", db_min), ("db_max", db_max))
-              if not _finite(v) or abs(v) > MAX_DB]
+              if not is_finite_number(v) or abs(v) > MAX_DB]
     if bad_db:
         problems.append(f"{', '.join(bad_db)} {'is' if len(bad_db) == 1 else 'are'} invalid: the dB window's "
                         f"ends must be finite numbers within +-{MAX_DB:g} dB (re 1 unit^2/Hz)")
@@ -159,13 +151,13 @@ def settings_problems(values: dict) -> list[str]:
     if window not in WINDOWS:
         problems.append(f"window={window!r} is invalid: allowed {list(WINDOWS)}")
     alpha = values.get("tukey_alpha")
-    if not _finite(alpha) or not 0.0 <= alpha <= 1.0:
-        problems.append(f"tukey_alpha={alpha!r} is invalid: it must be a number from 0 to 1")
+    if problem := number_problem("tukey_alpha", alpha, 0.0, 1.0):
+        problems.append(problem)
     size_ok = True
     for name in ("width", "height"):
         v = values.get(name)
-        if not _whole(v) or not 0 < v <= MAX_IMAGE:
-            problems.append(f"{name}={v!r} is invalid: it must be a whole number of pixels from 1 to {MAX_IMAGE}")
+        if problem := number_problem(name, v, 1, MAX_IMAGE, integer=True, unit="pixels"):
+            problems.append(problem)
             size_ok = False
     if size_ok and n_fft is not None:
         history = n_fft + (values["width"] - 1) * (n_fft // 2)

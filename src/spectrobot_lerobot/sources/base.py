@@ -29,12 +29,12 @@ import numpy as np
 
 from ..checks import number_problem
 from ..errors import SourceConfigError, SourceLostError, SourceSdkMissingError
+from ..limits import MAX_SAMPLE_RATE
 
 log = logging.getLogger(__name__)
 
 DEFAULT_SAMPLE_RATE = 20_000.0  # S/s: the paper's reference condition
 RATE_TOLERANCE = 1e-3  # 0.1 %: beyond it a spectrogram's frequency axis would be visibly wrong
-MAX_SAMPLE_RATE = 10e6
 
 
 def import_sdk(module: str, source_type: str, what: str, install_hint: str) -> ModuleType:
