@@ -156,6 +156,7 @@ class SpectrobotCamera(Camera):
             self._frames = 0
             self._last_tick = time.perf_counter()
             self._connected = True
+            self._tick()  # here, not a tick later: a source that supplied its recent past gives the first frame now
             frame_clock.join(self._fps, self._tick, self._tick_failed)
             joined = True
             # the first tick also turns a backfilled history into columns: allow for it (1 s per million samples)
