@@ -63,7 +63,7 @@ def wait_for_columns(cam: SpectrobotCamera, rate: float) -> np.ndarray:
 def test_sine_lands_on_its_row_with_the_brightness_of_the_db_window(request, fixture, rate, channel, frequency,
                                                                     amplitude):
     cam = camera(request.getfixturevalue(fixture), channel, rate)
-    cam.connect()
+    cam.connect(warmup=False)  # the newest columns are what is checked: no full image history needed
     try:
         image = wait_for_columns(cam, rate)
     finally:
@@ -80,10 +80,10 @@ def test_ten_times_the_amplitude_is_twenty_db_brighter(server_20k):
     """PySine (1.0) and AI0 (0.1): the peaks differ by 20 dB = 20 * 255 / 110 pixel levels."""
     loud = camera(server_20k, "PySine", 20_000.0)
     quiet = camera(server_20k, "AI0", 20_000.0, channel_properties={"Frequency": 3000.0})
-    loud.connect()
-    quiet.connect()
+    loud.connect(warmup=False)
+    quiet.connect(warmup=False)
     try:
-        time.sleep(0.6)
+        time.sleep(0.6)  # more than the newest COLUMNS take (wait_for_columns)
         a, b = newest_profile(loud.read_latest()), newest_profile(quiet.read_latest())
     finally:
         quiet.disconnect()
@@ -97,8 +97,8 @@ def test_ten_times_the_amplitude_is_twenty_db_brighter(server_20k):
 
 def test_two_cameras_on_one_device_share_one_connection(server_20k):
     first, second = camera(server_20k, "PySine", 20_000.0), camera(server_20k, "AI1", 20_000.0)
-    first.connect()
-    second.connect()
+    first.connect(warmup=False)
+    second.connect(warmup=False)
     try:
         assert open_sources() == {("opendaq", server_20k.connection): 2}
         time.sleep(0.3)
