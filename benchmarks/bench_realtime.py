@@ -8,7 +8,8 @@
    `steps`). Floor: the achieved rate, steps / episode_s, >= 99 % of fps in every episode.
 
 Run: .venv/bin/python benchmarks/bench_realtime.py POLICY_DIR DATASET_ROOT --work outputs/rt
-     [--tactile "{height: 64, n_fft: 512}"] [--top 48x64] [--episodes 2] [--episode_s 12]
+     [--tactile "{height: 64, n_fft: 512}"] [--top 48x64] [--episodes 2] [--episode_s 12] [--threads N]
+--threads sets torch's (and OpenMP's) threads in both parts; default: torch's own choice (the cores).
 Exits 1 when a floor is not met. Run it on a quiet machine: it measures this CPU, not the code.
 """
 
@@ -52,7 +53,7 @@ def inference_ms(policy_dir: Path, root: Path, frames: int) -> list[float]:
 
 
 def rollout_rates(policy_dir: Path, work: Path, tactile: str, top: tuple[int, int], episodes: int,
-                  episode_s: float, fps: int) -> list[float]:
+                  episode_s: float, fps: int, threads: int | None) -> list[float]:
     labels = work / "rollout" / "spectrobot_episodes.jsonl"
     for old in (work / "rollout", work / "rollout_dataset"):
         shutil.rmtree(old, ignore_errors=True)
@@ -68,6 +69,8 @@ def rollout_rates(policy_dir: Path, work: Path, tactile: str, top: tuple[int, in
         f"--dataset.fps={fps}", "--play_sounds=false",
     ]
     env = os.environ | {"HF_HUB_OFFLINE": "1", "HF_HOME": str(work / "hf")}
+    if threads is not None:
+        env |= {"OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
     log = work / "rollout.log"
     with log.open("w") as out:
         code = subprocess.run(command, env=env, stdout=out, stderr=subprocess.STDOUT, check=False).returncode
@@ -87,7 +90,12 @@ def main() -> int:
     ap.add_argument("--episodes", type=int, default=2)
     ap.add_argument("--episode_s", type=float, default=12.0)
     ap.add_argument("--fps", type=int, default=30)
+    ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
     args = ap.parse_args()
+    if args.threads is not None:
+        if args.threads < 1:
+            ap.error(f"--threads={args.threads} is invalid: it must be a whole number >= 1")
+        torch.set_num_threads(args.threads)
     top = tuple(int(v) for v in args.top.lower().split("x"))
     args.work.mkdir(parents=True, exist_ok=True)
     tick_ms = 1e3 / args.fps
@@ -100,7 +108,8 @@ def main() -> int:
     if not (median < tick_ms and p99 < tick_ms):
         failures.append("chunk inference is not under one tick")
 
-    rates = rollout_rates(args.policy, args.work, args.tactile, top, args.episodes, args.episode_s, args.fps)
+    rates = rollout_rates(args.policy, args.work, args.tactile, top, args.episodes, args.episode_s, args.fps,
+                          args.threads)
     shown = ", ".join(f"{r:.2f} Hz ({r / args.fps:.1%})" for r in rates)
     print(f"lerobot-rollout, {len(rates)} episodes of {args.episode_s:g} s at {args.fps} fps: achieved {shown}")
     if len(rates) != args.episodes or min(rates, default=0.0) < RATE_FLOOR * args.fps:

@@ -14,6 +14,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -57,6 +58,7 @@ class Job:
     process: subprocess.Popen | None = None
     returncode: int | None = None
     done: threading.Event = field(default_factory=threading.Event)
+    span: tuple[float, float] | None = None  # (start, end), time.monotonic(), once it ended
 
     @property
     def stdout_path(self) -> Path:
@@ -195,13 +197,16 @@ def _lane(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFacto
                     if stopping.is_set():
                         return
                     job.start()
+                started = time.monotonic()
                 job.wait()
+                job.span = (started, time.monotonic())
                 job.done.set()
         finally:
             for job in jobs.values():
                 job.done.set()  # one that never started (or could not) has returncode None
 
     thread = threading.Thread(target=run_all, name="pytest-lane", daemon=True)
+    _LANE.update(jobs=jobs, start=time.monotonic())
     thread.start()
     yield jobs
     with lock:
@@ -209,6 +214,19 @@ def _lane(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFacto
     for job in jobs.values():
         job.stop()
     thread.join(60)
+
+
+_LANE: dict = {}  # the session's lane jobs and when it started, for the summary
+
+
+def pytest_terminal_summary(terminalreporter) -> None:
+    """When each lane job ran (s after the lane started), so that a slow session shows which side waited."""
+    jobs, start = _LANE.get("jobs", {}), _LANE.get("start")
+    spans = [(name, job.span) for name, job in jobs.items() if job.span is not None]
+    if spans:
+        terminalreporter.write_sep("-", "the lane (second core)")
+        for name, (a, b) in spans:
+            terminalreporter.write_line(f"{a - start:6.1f} s .. {b - start:6.1f} s  {name}")
 
 
 @pytest.fixture(scope="session")
