@@ -63,7 +63,7 @@ CAMERA_CASES = [
     ({"n_fft": 512.0}, ["n_fft=512.0", "power of two"]),
     ({"f_max": 10_001}, ["f_max=10001", "Nyquist"]),
     ({"f_min": 5_000, "f_max": 5_000}, ["f_min=5000", "below f_max"]),
-    ({"f_min": "0"}, ["f_min='0'", "finite number"]),
+    ({"f_min": "0"}, ["f_min='0'", "a number >= 0 Hz"]),
     ({"f_max": NAN}, ["f_max=nan", "finite"]),
     ({"db_min": -40, "db_max": -40}, ["db_min=-40", "db_max=-40"]),
     ({"db_min": NAN}, ["db_min=nan", "finite"]),

@@ -1,7 +1,8 @@
 """The house rules of DESIGN.md on imports, checked on the source: `dsp/` imports numpy/scipy/cv2, the
-standard library and the package's leaf modules (`checks`, `limits`: standard library only) only; `sources/` never imports `dsp/`, nor LeRobot but through `errors.py`; nothing below
-`cli/` imports it; no import cycle among the package's modules, lazy imports (inside functions) included,
-since a lazy import that closes a cycle only hides it. And the numerics import on their own: no LeRobot,
+standard library and the package's leaf modules (`checks`, `limits`: standard library only) only; `sources/`
+never imports `dsp/`, nor LeRobot but through `errors.py`; nothing below `cli/` imports it; no import cycle
+among the package's modules, lazy imports (inside functions) included, since a lazy import that closes a cycle
+only hides it. And the numerics import on their own: no LeRobot,
 torch, camera or source comes with `spectrobot_lerobot.dsp`."""
 
 from __future__ import annotations
@@ -88,7 +89,7 @@ def test_dsp_imports_numpy_scipy_cv2_and_the_standard_library_only():
 def test_the_leaf_modules_import_the_standard_library_only():
     def bad(name: str, target: str) -> bool:
         return name in LEAVES and top(target) not in sys.stdlib_module_names | {"__future__"}
-    assert LEAVES <= set(MODULES)
+    assert set(MODULES) >= LEAVES
     assert violations(bad) == []
 
 

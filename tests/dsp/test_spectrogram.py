@@ -180,7 +180,8 @@ def test_area_weights_preserve_a_constant_and_cover_every_bin():
     ("sample_rate", 0, "from 100 to 1e+07"), ("sample_rate", float("inf"), "from 100 to 1e+07"),
     ("sample_rate", 1e-300, "from 100"),
     ("db_min", float("nan"), "finite"), ("db_max", float("inf"), "finite"), ("db_min", "-100", "finite"),
-    ("f_min", "0", "a number >= 0 Hz"), ("f_min", float("-inf"), "finite number >= 0 Hz"), ("f_max", float("nan"), "finite"), ("n_fft", 512.0, "power of two"),
+    ("f_min", "0", "a number >= 0 Hz"), ("f_min", float("-inf"), "finite number >= 0 Hz"),
+    ("f_max", float("nan"), "finite"), ("n_fft", 512.0, "power of two"),
     ("n_fft", True, "power of two"), ("tukey_alpha", float("nan"), "from 0 to 1"),
 ])
 def test_invalid_settings_name_the_field_and_what_is_allowed(field, value, allowed):
