@@ -9,8 +9,7 @@
 # paper's reference; 64: its short window), ROWS (64: the tactile image's frequency rows), TOP (48x64: the top
 # camera, HEIGHTxWIDTH), WORKERS (0: on 2 cores, data workers only compete with the model),
 # RESUME (false: true continues WORKDIR/train), EPISODE_S (12, seconds per demonstration), EPISODE_LENGTH
-# (360 eval steps), CAMERAS ("tactile": the cameras the policy sees; "tactile top" adds the top camera, which the
-# dataset always records), TRAIN_ARGS (more lerobot-train arguments; later ones win), EVAL_ARGS (more lerobot-eval
+# (360 eval steps), CAMERAS ("tactile top": the cameras the policy sees, of those the dataset records), TRAIN_ARGS (more lerobot-train arguments; later ones win), EVAL_ARGS (more lerobot-eval
 # arguments, e.g. --policy.n_action_steps=1 --policy.temporal_ensemble_coeff=0.01), CONDITIONS ("tactile
 # blank"; add tactile_handover blank_handover with HANDOVER_S, a diagnostic: the expert hands the arm over that
 # long before its carry).
@@ -23,8 +22,9 @@
 # One frame of joint positions tells where the arm is in the demonstrator's fixed timeline (the wrist roll
 # is its clock, the shake's circle its phase), so each replan continues the motion; no VAE (its KL collapses
 # on these demonstrations). Images only as large as the decision needs: tactile 64 x 224 (rows x time
-# columns: the full 2.87 s of the reference window); the policy sees no top camera (the box always starts at
-# the same pose), because each camera costs a ResNet-18 pass: 18 ms of a 33 ms tick on one core of this CPU.
+# columns: the full 2.87 s of the reference window), top camera 48 x 64. The top camera stays although the box
+# always starts at the same pose: without it the policy never leaves home (CAMERAS=tactile: 0/40 lifted), as
+# the arm at home looks the same before the reach and after the return; only the scene tells them apart.
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/../scripts/env.sh"
 cd "$ROOT"
@@ -37,7 +37,7 @@ EPISODE_S="${EPISODE_S:-12}" EPISODE_LENGTH="${EPISODE_LENGTH:-360}" HANDOVER_S=
 read -r -a TRAIN_ARGS <<< "${TRAIN_ARGS:-}"
 read -r -a EVAL_ARGS <<< "${EVAL_ARGS:-}"
 read -r -a CONDITIONS <<< "${CONDITIONS:-tactile blank}"
-read -r -a CAMERAS <<< "${CAMERAS:-tactile}"
+read -r -a CAMERAS <<< "${CAMERAS:-tactile top}"
 LOG_FREQ=$(( STEPS / 50 > 0 ? STEPS / 50 : 1 ))
 export HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}" HF_HOME="${HF_HOME:-$WORK/hf}"
 TACTILE="{height: $ROWS, n_fft: $N_FFT}"

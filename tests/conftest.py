@@ -238,7 +238,7 @@ def lane(_lane: dict[str, Job]) -> dict[str, Job]:
 @dataclass(frozen=True)
 class Recipe:
     """A finished run of examples/cpu_recipe.sh: 4 demonstrations of 4 s (tactile 64 x 224, n_fft 512; top
-    camera 48 x 64), a tiny ACT on the joints and the tactile image (the recipe's CAMERAS) trained 150 steps,
+    camera 48 x 64), a tiny ACT on the joints and both images (the recipe's CAMERAS) trained 150 steps,
     3 held-out eval episodes tactile and 3 blanked, the report."""
 
     work: Path

@@ -23,10 +23,11 @@ def test_the_recipe_learns_and_eval_labels_report_and_eval_info_agree(recipe):
     assert len(losses) >= 10, losses
     assert sum(losses[-3:]) / 3 < 0.5 * sum(losses[:3]) / 3, losses  # it learns the demonstrations
 
-    # the policy sees what the recipe's CAMERAS name (the tactile image), at the recorded shape, and the joints
+    # the policy sees what the recipe's CAMERAS name (tactile, top), at the recorded shapes, and the joints
     features = json.loads((recipe.policy / "config.json").read_text())["input_features"]
     assert features == {"observation.state": {"type": "STATE", "shape": [6]},
-                        "observation.images.tactile": {"type": "VISUAL", "shape": [3, 64, 224]}}
+                        "observation.images.tactile": {"type": "VISUAL", "shape": [3, 64, 224]},
+                        "observation.images.top": {"type": "VISUAL", "shape": [3, 48, 64]}}
 
     report = build_report([str(tmp_path / "eval")])
     assert sorted(c["condition"] for c in report["conditions"]) == ["blank", "tactile"]
