@@ -172,6 +172,15 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 def pytest_collection_finish(session: pytest.Session) -> None:
     order = _lane_order(session.items)
     session.items.sort(key=lambda item: _waits_for(item, order))  # stable: otherwise the collection's order
+    _LANE["groups"] = {item.nodeid: (["(none)", *order])[_waits_for(item, order)] for item in session.items}
+
+
+def pytest_runtest_logstart(nodeid: str) -> None:
+    _LANE.setdefault("first", {}).setdefault(_LANE.get("groups", {}).get(nodeid), time.monotonic())
+
+
+def pytest_runtest_logfinish(nodeid: str) -> None:
+    _LANE.setdefault("last", {})[_LANE.get("groups", {}).get(nodeid)] = time.monotonic()
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -216,7 +225,9 @@ def _lane(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFacto
     thread.join(60)
 
 
-_LANE: dict = {}  # the session's lane jobs and when it started, for the summary
+# the session's lane jobs, when the lane started, each test's group (the lane job it reads last, or "(none)")
+# and when each group's first test started and its last ended: for the summary
+_LANE: dict = {}
 
 
 def pytest_terminal_summary(terminalreporter) -> None:
@@ -224,9 +235,14 @@ def pytest_terminal_summary(terminalreporter) -> None:
     jobs, start = _LANE.get("jobs", {}), _LANE.get("start")
     spans = [(name, job.span) for name, job in jobs.items() if job.span is not None]
     if spans:
-        terminalreporter.write_sep("-", "the lane (second core)")
-        for name, (a, b) in spans:
-            terminalreporter.write_line(f"{a - start:6.1f} s .. {b - start:6.1f} s  {name}")
+        terminalreporter.write_sep("-", "the lane (second core), and the tests that read each job")
+        first, last = _LANE.get("first", {}), _LANE.get("last", {})
+        for name, span in [("(none)", None), *spans]:
+            if span is not None:
+                terminalreporter.write_line(f"lane  {span[0] - start:6.1f} s .. {span[1] - start:6.1f} s  {name}")
+            if name in first and name in last:
+                terminalreporter.write_line(f"tests {first[name] - start:6.1f} s .. {last[name] - start:6.1f} s  "
+                                            f"reading {name}")
 
 
 @pytest.fixture(scope="session")
