@@ -4,12 +4,11 @@ console script. Every row is an attack with its exact outcome: the exit status a
 
 from __future__ import annotations
 
-import subprocess
 import sys
-import time
 import wave
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -99,11 +98,6 @@ ATTACKS = [
 ]
 
 
-def render(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([str(BIN / "spectrobot-render"), *args, "--progress=false"], capture_output=True,
-                          text=True, timeout=120, cwd=cwd)
-
-
 def check(attack: Attack, code: int, out: str, err: str, folder: Path) -> None:
     assert code == attack.code, err[-3000:]
     assert "Traceback" not in err
@@ -136,13 +130,43 @@ def test_render_attack(attack: Attack, tmp_path, capsys, monkeypatch):
 SCRIPT_ROWS = ("empty WAV", "--fps=0")
 
 
-@pytest.mark.parametrize("name", SCRIPT_ROWS)
-def test_render_attack_through_the_installed_script(name, tmp_path):
-    """A few rows again as a real process: exit status and stderr as a shell sees them."""
+def _render_job(name: str, work: Path) -> dict:
+    """The installed spectrobot-render on the row's input, a process of its own in the session's lane."""
     attack = next(a for a in ATTACKS if a.name == name)
-    path = attack.make(tmp_path)
-    result = render(f"--input={path}", f"--out={tmp_path / attack.out}", *attack.args, cwd=tmp_path)
-    check(attack, result.returncode, result.stdout, result.stderr, tmp_path)
+    path = attack.make(work)
+    return {"argv": [str(BIN / "spectrobot-render"), f"--input={path}", f"--out={work / attack.out}", *attack.args,
+                     "--progress=false"], "timeout": 120}
+
+
+def _full_disk_job(work: Path) -> dict:
+    """A stock lerobot-record run whose raw_dir is a 256 kB tmpfs (a private mount namespace); exit 97: no
+    unshare (util-linux) here."""
+    import shlex
+
+    raw = work / "raw"
+    raw.mkdir()
+    cameras = f"{{tactile: {{type: spectrobot, source: {{type: sim_world, sample_rate: 20000}}, raw_dir: {raw}}}}}"
+    record = [str(BIN / "lerobot-record"), "--robot.type=spectrobot_sim_so101", "--robot.sample_rate=20000",
+              f"--robot.cameras={cameras}", "--teleop.type=spectrobot_sim_expert", "--dataset.repo_id=local/full",
+              f"--dataset.root={work / 'full'}", "--dataset.push_to_hub=false", "--dataset.single_task=t",
+              "--dataset.num_episodes=1", "--dataset.episode_time_s=20", "--dataset.reset_time_s=0",
+              "--dataset.fps=30", "--play_sounds=false"]
+    inner = f"mount -t tmpfs -o size=256k none {shlex.quote(str(raw))} && exec {shlex.join(record)}"
+    script = f"command -v unshare >/dev/null || exit 97; exec unshare -rm sh -c {shlex.quote(inner)}"
+    return {"argv": ["sh", "-c", script], "timeout": 240}
+
+
+LANE_JOBS = {f"render_script[{name}]": partial(_render_job, name) for name in SCRIPT_ROWS} | {
+    "full_disk_record": _full_disk_job}
+
+
+@pytest.mark.parametrize("name", SCRIPT_ROWS)
+def test_render_attack_through_the_installed_script(name, lane):
+    """A few rows again as a real process (run in the session's lane): exit status and stderr as a shell sees
+    them."""
+    job = lane[f"render_script[{name}]"]
+    result = job.result()
+    check(next(a for a in ATTACKS if a.name == name), result.returncode, result.stdout, result.stderr, job.work)
 
 
 def test_debug_adds_the_traceback_to_the_one_line(tmp_path, capsys, monkeypatch):
@@ -180,30 +204,16 @@ def test_an_unforeseen_error_is_one_line_with_exit_1(tmp_path, capsys, monkeypat
 
 @pytest.mark.slow
 @pytest.mark.timeout(300)
-def test_a_full_disk_stops_lerobot_record_naming_the_sidecar_and_the_cause(tmp_path):
-    """A stock lerobot-record run whose raw_dir is a 256 kB tmpfs (a private mount namespace): the disk fills
+def test_a_full_disk_stops_lerobot_record_naming_the_sidecar_and_the_cause(lane):
+    """A stock lerobot-record run whose raw_dir is a 256 kB tmpfs (run in the session's lane): the disk fills
     within a second or two, and the camera's next read raises, so the recording stops instead of going on
     without its raw samples."""
-    import os
-    import shlex
-    import shutil
-
-    if shutil.which("unshare") is None:
+    job = lane["full_disk_record"]
+    out = job.result()
+    if out.returncode == 97:
         pytest.skip("needs unshare (util-linux) for a private tmpfs")
-    raw = tmp_path / "raw"
-    raw.mkdir()
-    cameras = f"{{tactile: {{type: spectrobot, source: {{type: sim_world, sample_rate: 20000}}, raw_dir: {raw}}}}}"
-    record = [str(BIN / "lerobot-record"), "--robot.type=spectrobot_sim_so101", "--robot.sample_rate=20000",
-              f"--robot.cameras={cameras}", "--teleop.type=spectrobot_sim_expert", "--dataset.repo_id=local/full",
-              f"--dataset.root={tmp_path / 'full'}", "--dataset.push_to_hub=false", "--dataset.single_task=t",
-              "--dataset.num_episodes=1", "--dataset.episode_time_s=20", "--dataset.reset_time_s=0",
-              "--dataset.fps=30", "--play_sounds=false"]
-    script = f"mount -t tmpfs -o size=256k none {shlex.quote(str(raw))} && exec {shlex.join(record)}"
-    env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_HOME": str(tmp_path / "hf")}
-    t0 = time.monotonic()
-    out = subprocess.run(["unshare", "-rm", "sh", "-c", script], capture_output=True, text=True, timeout=240, env=env)
     assert out.returncode != 0, out.stderr[-3000:]
-    assert time.monotonic() - t0 < 120  # stopped at the fault, not after the 20 s episode and the encoding
+    assert job.span[1] - job.span[0] < 120  # stopped at the fault, not after the 20 s episode and the encoding
     assert "the raw sidecar stopped writing to" in out.stderr and "No space left on device" in out.stderr, \
         out.stderr[-3000:]
-    assert str(raw) in out.stderr
+    assert str(job.work / "raw") in out.stderr
