@@ -111,14 +111,26 @@ def lane_env(work: Path | None = None, **extra: str) -> dict[str, str]:
     return env
 
 
-def recipe_job(factory: pytest.TempPathFactory) -> Job:
+def recipe_job(factory: pytest.TempPathFactory, jobs: dict[str, Job]) -> Job:
     work = factory.mktemp("cpu_recipe")
     env = lane_env(work, EPISODES="4", EPISODE_S="4", STEPS="150", SAVE_FREQ="150", EVAL_EPISODES="3",
                    EPISODE_LENGTH="30", WORKERS="0", TRAIN_ARGS=TINY_ACT)
     return Job("examples/cpu_recipe.sh", ["bash", str(EXAMPLES / "cpu_recipe.sh"), str(work)], env, work, 840)
 
 
-def stock_loop_job(factory: pytest.TempPathFactory) -> Job:
+def recipe_saliency_job(factory: pytest.TempPathFactory, jobs: dict[str, Job]) -> Job:
+    """spectrobot-saliency on the recipe's policy and dataset, as a process of its own (tests/cli/test_saliency.py
+    checks it and runs the same arguments in its own process): 4 bands, 2 time patches, frames 0 and 60 of each
+    4 s episode, maps at 1 s."""
+    work, recipe = factory.mktemp("recipe_saliency"), jobs["recipe"].work
+    args = [f"--policy.path={recipe / 'train' / 'checkpoints' / 'last' / 'pretrained_model'}",
+            f"--dataset.root={recipe / 'dataset'}", f"--out={work / 'act1'}", "--band_hz=2500", "--patch_columns=112",
+            "--frame_stride=60", "--map_time_s=1", "--progress=false", "--camera={height: 64, n_fft: 512}"]
+    return Job("spectrobot-saliency", [sys.executable, "-m", "spectrobot_lerobot.cli.saliency", *args],
+               lane_env(work), work, 300)
+
+
+def stock_loop_job(factory: pytest.TempPathFactory, jobs: dict[str, Job]) -> Job:
     work = factory.mktemp("stock_loop")
     env = lane_env(work, EPISODES="2", STEPS="3", BATCH="2", CHUNK="10", ROLLOUT_EPISODES="1", ROLLOUT_S="2",
                    EVAL_EPISODES="1", EVAL_STEPS="20")
@@ -132,7 +144,7 @@ def stock_loop_job(factory: pytest.TempPathFactory) -> Job:
 # - a test module's own: `LANE_JOBS = {name: make}` in the module, make(work) -> {"argv": [...], "env": {...}
 #   (default: lane_env(work)), "timeout": s (default 300)} with `work` a folder of the job's own, run when a
 #   selected test of the module asks for the `lane` fixture; such a test reads it as `lane[name].result()`.
-FIXTURE_JOBS = {"recipe": recipe_job, "stock_loop": stock_loop_job}
+FIXTURE_JOBS = {"recipe": recipe_job, "recipe_saliency": recipe_saliency_job, "stock_loop": stock_loop_job}
 
 
 def _module_jobs(items: list[pytest.Item]) -> dict[str, tuple[object, str]]:
@@ -192,7 +204,7 @@ def _lane(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFacto
     jobs: dict[str, Job] = {}
     for name in _lane_order(items):
         if name in FIXTURE_JOBS:
-            jobs[name] = FIXTURE_JOBS[name](tmp_path_factory)
+            jobs[name] = FIXTURE_JOBS[name](tmp_path_factory, jobs)  # a later job may use an earlier one's work
             continue
         work = tmp_path_factory.mktemp(name.replace("/", "_"))
         spec = declared[name][0].LANE_JOBS[name](work)
@@ -275,6 +287,14 @@ class Recipe:
 def recipe(lane: dict[str, Job]) -> Recipe:
     job = lane["recipe"]
     return Recipe(job.work, job.output())
+
+
+@pytest.fixture(scope="session")
+def recipe_saliency(lane: dict[str, Job], recipe: Recipe) -> Job:
+    """The finished spectrobot-saliency run on the recipe (its job: argv, work, output)."""
+    job = lane["recipe_saliency"]
+    job.output()
+    return job
 
 
 @pytest.fixture(scope="session")

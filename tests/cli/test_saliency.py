@@ -6,14 +6,11 @@ analysed twice (the same numbers: the tool promises it), with its attention; a s
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
-from functools import partial
 from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from system_parts import DIFFUSERS, require_module
 
 from spectrobot_lerobot.analysis.bands import column_groups, frequency_bands
@@ -21,7 +18,7 @@ from spectrobot_lerobot.cli.saliency import main
 from spectrobot_lerobot.dsp.spectrogram import SpectrogramSettings
 from spectrobot_lerobot.episodes import EPISODES_FILENAME
 
-from .conftest import run_in_process, run_main, run_script
+from .conftest import BIN, run_in_process, run_main
 
 CAMERA = "{height: 64, n_fft: 512}"  # the recipe's tactile camera: 64 x 224
 SETTINGS = SpectrogramSettings(sample_rate=20_000.0, n_fft=512, height=64)
@@ -49,13 +46,20 @@ def saliency_args(work: Path, out: str) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def act_runs(work) -> tuple[dict, dict]:
-    """The tool twice: as a process of its own (the console script's main), then in this process."""
-    result = subprocess.run([sys.executable, "-m", "spectrobot_lerobot.cli.saliency", *saliency_args(work, "act1")],
-                            capture_output=True, text=True, timeout=300, env={**os.environ, "HF_HUB_OFFLINE": "1"})
-    assert result.returncode == 0, result.stderr[-3000:]
-    assert "act policy, 4 episodes, 4 bands of 2500 Hz" in result.stdout
-    assert run_main(main, saliency_args(work, "act2")) == 0
+def act_runs(work, recipe_saliency) -> tuple[dict, dict]:
+    """The tool twice: as a process of its own (the session's `recipe_saliency`, run in the lane: FAST's
+    settings), then in this process with the same arguments."""
+    args = recipe_saliency.argv[3:]
+    assert [a for a in args if not a.startswith(("--policy.path=", "--dataset.root=", "--out="))] == FAST
+    assert "act policy, 4 episodes, 4 bands of 2500 Hz" in recipe_saliency.output()
+    (work / "act1").symlink_to(recipe_saliency.work / "act1", target_is_directory=True)
+    same = [f"--out={work / 'act2'}" if a.startswith("--out=") else a for a in args]  # the same policy and dataset
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as the lane's process: the same reductions in the same order
+    try:
+        assert run_main(main, same) == 0
+    finally:
+        torch.set_num_threads(threads)
     return tuple(json.loads((work / out / "saliency.json").read_text()) for out in ("act1", "act2"))
 
 
@@ -204,16 +208,26 @@ POLICY_ATTACKS = [  # (attack, config.json, weights present, words of the one er
 ]
 
 
-@pytest.mark.parametrize(("attack", "config", "weights", "words"), POLICY_ATTACKS, ids=[a[0] for a in POLICY_ATTACKS])
-def test_a_policy_folder_that_is_no_trained_policy_is_one_error_line(tmp_path, attack, config, weights, words):
-    dataset = tmp_path / "dataset"
+def bad_policy_args(tmp: Path, config: str | None, weights: bool) -> list[str]:
+    dataset = tmp / "dataset"
     (dataset / "meta").mkdir(parents=True)
     (dataset / "meta" / "info.json").write_text("{}")  # refused before the dataset is read
-    path = policy_folder(tmp_path, config, weights)
-    # one row through the installed script (the one line is all its process prints), the others in this process
-    installed = attack == POLICY_ATTACKS[0][0]
-    run = partial(run_script, "spectrobot-saliency") if installed else partial(run_in_process, main)
-    result = run(f"--policy.path={path}", f"--dataset.root={dataset}", f"--out={tmp_path / 'never'}", *FAST)
+    path = policy_folder(tmp, config, weights)
+    return [f"--policy.path={path}", f"--dataset.root={dataset}", f"--out={tmp / 'never'}", *FAST]
+
+
+# one row through the installed script (the one line is all its process prints), in the session's lane
+LANE_JOBS = {"saliency_script_bad_policy": lambda work: {
+    "argv": [str(BIN / "spectrobot-saliency"), *bad_policy_args(work, *POLICY_ATTACKS[0][1:3])], "timeout": 120}}
+
+
+@pytest.mark.parametrize(("attack", "config", "weights", "words"), POLICY_ATTACKS, ids=[a[0] for a in POLICY_ATTACKS])
+def test_a_policy_folder_that_is_no_trained_policy_is_one_error_line(tmp_path, lane, attack, config, weights, words):
+    if attack == POLICY_ATTACKS[0][0]:
+        job = lane["saliency_script_bad_policy"]
+        tmp_path, result = job.work, job.result()
+    else:  # the others in this process
+        result = run_in_process(main, *bad_policy_args(tmp_path, config, weights))
     assert result.returncode == 2, result.stderr[-3000:]
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("spectrobot-saliency: error: "), result.stderr[-3000:]
