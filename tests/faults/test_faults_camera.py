@@ -129,9 +129,20 @@ def test_async_read_during_an_outage_raises_instead_of_returning_the_frame_from_
     cam.connect()
     try:
         cam.async_read(500)
-        time.sleep(0.1)  # a frame nobody has read yet
+        returned = cam.frame_info.frame
+        deadline = time.monotonic() + 5
+        while cam.frame_info.frame == returned:  # a frame nobody has read yet
+            assert time.monotonic() < deadline, "no frame after the first"
+            time.sleep(0.01)
         _kill_source(cam, "simulated seed=0: gone (injected)")
-        time.sleep(0.3)
+        while True:  # until the fault has reached the camera (read_latest consumes no frame); a loaded host
+            try:  # may take longer than a fixed sleep
+                cam.read_latest(max_age_ms=10_000)
+            except SourceLostError:
+                break
+            assert time.monotonic() < deadline, "the fault never reached the camera"
+            time.sleep(0.01)
+        assert cam.frame_info.frame > returned  # the frame from before the outage is still unread
         with pytest.raises(SourceLostError, match="gone"):
             cam.async_read(500)
     finally:
