@@ -9,10 +9,11 @@
 # paper's reference; 64: its short window), ROWS (64: the tactile image's frequency rows), TOP (48x64: the top
 # camera, HEIGHTxWIDTH), WORKERS (0: on 2 cores, data workers only compete with the model),
 # RESUME (false: true continues WORKDIR/train), EPISODE_S (12, seconds per demonstration), EPISODE_LENGTH
-# (360 eval steps), CAMERAS ("tactile top": the cameras the policy sees, of those the dataset records), TRAIN_ARGS (more lerobot-train arguments; later ones win), EVAL_ARGS (more lerobot-eval
-# arguments, e.g. --policy.n_action_steps=1 --policy.temporal_ensemble_coeff=0.01), CONDITIONS ("tactile
-# blank"; add tactile_handover blank_handover with HANDOVER_S, a diagnostic: the expert hands the arm over that
-# long before its carry).
+# (360 eval steps), CAMERAS ("tactile top": the cameras the policy sees, of those the dataset records),
+# TRAIN_ARGS (more lerobot-train arguments; later ones win), EVAL_ARGS (more lerobot-eval arguments, e.g.
+# --policy.n_action_steps=1 --policy.temporal_ensemble_coeff=0.01), CONDITIONS ("tactile blank"; add
+# tactile_handover blank_handover with HANDOVER_S, a diagnostic: the expert hands the arm over that long before
+# its carry).
 # Eval episodes are held out: lerobot-eval's default seed (1000) plays env episodes 1000.., the dataset holds
 # episodes 0..EPISODES-1.
 # The box always starts at the same pose (--box_spread=0): the claim under test is the tactile -> bin

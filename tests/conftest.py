@@ -101,6 +101,11 @@ class Job:
         return done.stdout + done.stderr
 
 
+# the session's lane jobs, when the lane started, each test's group (the lane job it reads last, or "(none)")
+# and when each group's first test started and its last ended: for the summary
+_LANE: dict = {}
+
+
 def lane_env(work: Path | None = None, **extra: str) -> dict[str, str]:
     """The environment of a lane job: this one's, the venv first on PATH, offline (HF caches in `work`), and
     one thread for torch and BLAS: the lane takes one core, the tests keep the other."""
@@ -122,10 +127,10 @@ def recipe_saliency_job(factory: pytest.TempPathFactory, jobs: dict[str, Job]) -
     """spectrobot-saliency on the recipe's policy and dataset, as a process of its own (tests/cli/test_saliency.py
     checks it and runs the same arguments in its own process): 4 bands, 2 time patches, frames 0 and 60 of each
     4 s episode, maps at 1 s."""
-    work, recipe = factory.mktemp("recipe_saliency"), jobs["recipe"].work
-    args = [f"--policy.path={recipe / 'train' / 'checkpoints' / 'last' / 'pretrained_model'}",
-            f"--dataset.root={recipe / 'dataset'}", f"--out={work / 'act1'}", "--band_hz=2500", "--patch_columns=112",
-            "--frame_stride=60", "--map_time_s=1", "--progress=false", "--camera={height: 64, n_fft: 512}"]
+    work, recipe = factory.mktemp("recipe_saliency"), Recipe(jobs["recipe"].work, log="")
+    args = [f"--policy.path={recipe.policy}", f"--dataset.root={recipe.dataset}", f"--out={work / 'act1'}",
+            "--band_hz=2500", "--patch_columns=112", "--frame_stride=60", "--map_time_s=1", "--progress=false",
+            f"--camera={recipe.camera}"]
     return Job("spectrobot-saliency", [sys.executable, "-m", "spectrobot_lerobot.cli.saliency", *args],
                lane_env(work), work, 300)
 
@@ -235,11 +240,6 @@ def _lane(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFacto
     for job in jobs.values():
         job.stop()
     thread.join(60)
-
-
-# the session's lane jobs, when the lane started, each test's group (the lane job it reads last, or "(none)")
-# and when each group's first test started and its last ended: for the summary
-_LANE: dict = {}
 
 
 def pytest_terminal_summary(terminalreporter) -> None:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -84,9 +85,14 @@ class Plan:
         """Seconds after the box appeared at which `phase` begins."""
         return sum(self.durations[:PHASE_NAMES.index(phase)])
 
+    @cached_property
+    def ends(self) -> np.ndarray:
+        """Seconds after the box appeared at which each phase ends."""
+        return np.cumsum(self.durations)
+
     def phase_index(self, elapsed: float) -> int:
         """The index in PHASES of the phase at `elapsed` s after the box appeared (len(PHASES): done)."""
-        return int(np.searchsorted(np.cumsum(self.durations), elapsed, side="right"))
+        return int(np.searchsorted(self.ends, elapsed, side="right"))
 
     def end(self, phase: str) -> float:
         return self.start(phase) + self.durations[PHASE_NAMES.index(phase)]
@@ -138,8 +144,7 @@ def expert_point(ep: Episode, now: float, seed: int) -> tuple[float, ...]:
     """The commanded tip (x, y, z, gripper, pitch) and wrist roll (deg) at world time `now`."""
     plan = Plan.draw(seed, ep.index)
     points = waypoints(ep, plan)
-    durations = plan.durations
-    ends = np.cumsum(durations)
+    durations, ends = plan.durations, plan.ends
     elapsed = now - ep.start_time
     phase = plan.phase_index(elapsed)
     if phase >= len(ends):
