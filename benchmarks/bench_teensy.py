@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -35,6 +34,7 @@ from spectrobot_lerobot.sources import teensy_protocol as tp
 from spectrobot_lerobot.sources.teensy import TeensySource
 
 FIRMWARE = Path(__file__).resolve().parents[1] / "firmware" / "teensy41_ads8688"
+sys.path.insert(0, str(FIRMWARE.parents[1] / "tests" / "teensy"))  # the fake device's build, shared with the tests
 CHANNELS, RATE, SCANS = 8, 62_500.0, 64
 
 
@@ -53,13 +53,13 @@ def decoder_throughput(megabytes: float) -> float:
 
 
 def build_fake(out: Path) -> Path:
-    cc = os.environ.get("CC") or shutil.which("cc")
+    """The tests' fake Teensy (tests/teensy/teensy_fakes.py: one build, its flags), with the firmware's own ring."""
+    from teensy_fakes import build_fake_device, compiler
+
+    cc = compiler()
     if cc is None:
         sys.exit("no C compiler (cc) to build the fake device")
-    binary = out / "fake_device"
-    subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-o", str(binary),
-                    str(FIRMWARE / "host" / "fake_device.c"), str(FIRMWARE / "spectrobot_frame.c")], check=True)
-    return binary
+    return build_fake_device(out, cc, ring_slots=None)
 
 
 def plug(binary: Path, port: Path) -> tuple[subprocess.Popen, int]:

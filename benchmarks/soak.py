@@ -30,7 +30,6 @@ import contextlib
 import ctypes
 import os
 import select
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -111,15 +110,14 @@ def relay(device_port: str, host_link: str, probability: float, seed: int) -> No
 
 # ---- the Teensy side -------------------------------------------------------------------------------------
 def build_fake_device(out: Path) -> Path:
-    from teensy_fakes import C_FLAGS, C_SOURCES, FIRMWARE
+    """The tests' fake Teensy (tests/teensy/teensy_fakes.py), with the firmware's own ring."""
+    from teensy_fakes import build_fake_device as build
+    from teensy_fakes import compiler
 
-    cc = os.environ.get("CC") or shutil.which("cc")
+    cc = compiler()
     if cc is None:
         raise SystemExit("no C compiler (cc) to build the fake Teensy")
-    binary = out / "fake_device"
-    subprocess.run([cc, *C_FLAGS, "-o", str(binary), str(FIRMWARE / "host" / "fake_device.c"), *map(str, C_SOURCES)],
-                   check=True)
-    return binary
+    return build(out, cc, ring_slots=None)
 
 
 @dataclass

@@ -44,9 +44,10 @@ export HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}" HF_HOME="${HF_HOME:-$WORK/hf}"
 TACTILE="{height: $ROWS, n_fft: $N_FFT}"
 mkdir -p "$WORK"
 stage() { echo "spectrobot: $(date +%T) $*" >&2; }
-# experiment tracking off: LeRobot 0.6 names it wandb, 0.7 trackio (on by default there)
-TRACKING_OFF="$(python -c 'import dataclasses as d, lerobot.configs.train as t
-print("--trackio.enable=false" if "trackio" in {f.name for f in d.fields(t.TrainPipelineConfig)} else "--wandb.enable=false")')"
+# experiment tracking off: LeRobot 0.6 names it wandb, 0.7 trackio (on by default there); read from the
+# installed version, as importing LeRobot's train config to look costs 5-12 s
+TRACKING_OFF="$(python -c 'from importlib.metadata import version
+print("--wandb.enable=false" if version("lerobot").startswith("0.6.") else "--trackio.enable=false")')"
 
 # 1. expert demonstrations, written in simulated time (the same features lerobot-record writes)
 stage "dataset: $EPISODES episodes -> $WORK/dataset"

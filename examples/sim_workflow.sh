@@ -15,9 +15,10 @@ TACTILE="{tactile: {type: spectrobot, source: {type: sim_world}}}"
 LOSSLESS=(--dataset.rgb_encoder.vcodec=h264 --dataset.rgb_encoder.crf=0 --dataset.rgb_encoder.pix_fmt=yuvj444p
           --dataset.rgb_encoder.preset=ultrafast)
 mkdir -p "$WORK"
-# experiment tracking off: LeRobot 0.6 names it wandb, 0.7 trackio (on by default there)
-TRACKING_OFF="$(python -c 'import dataclasses as d, lerobot.configs.train as t
-print("--trackio.enable=false" if "trackio" in {f.name for f in d.fields(t.TrainPipelineConfig)} else "--wandb.enable=false")')"
+# experiment tracking off: LeRobot 0.6 names it wandb, 0.7 trackio (on by default there); read from the
+# installed version, as importing LeRobot's train config to look costs 5-12 s
+TRACKING_OFF="$(python -c 'from importlib.metadata import version
+print("--wandb.enable=false" if version("lerobot").startswith("0.6.") else "--trackio.enable=false")')"
 export HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}" HF_HOME="${HF_HOME:-$WORK/hf}"
 
 # 1. record demonstrations of the scripted expert (one box per episode; labels for spectrobot-report)

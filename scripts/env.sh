@@ -4,7 +4,8 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${SPECTROBOT_VENV:-$ROOT/.venv}"
 # pyproject.toml admits LeRobot 0.6.1 and 0.7.x; the main venv resolves the one the full suite is tested
-# on; SPECTROBOT_LEROBOT (pip constraint lines) picks another, as scripts/test-lerobot07.sh does for 0.7.x
+# on; SPECTROBOT_LEROBOT (pip constraint lines) picks another (the tests reach 0.7.x without a second venv:
+# scripts/lerobot07.sh)
 LEROBOT_PIN="${SPECTROBOT_LEROBOT:-lerobot==0.6.1}"
 find_python() {
   for py in python3.12 "$HOME/.pyenv/versions/3.12"*/bin/python3.12 /usr/bin/python3.12; do

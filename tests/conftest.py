@@ -3,7 +3,8 @@ runs (`recipe`: examples/cpu_recipe.sh shortened, whose trained policy the learn
 saliency tests analyse; `stock_loop`: examples/sim_workflow.sh, the four stock LeRobot scripts; and the
 LANE_JOBS of test modules), each once, as processes of their own, started when the first test begins and
 run one after the other on the second core while the tests that need none of them run; the tests that
-read them run last."""
+read them run last. Side jobs (`stock_loop_lerobot07`: the same loop on LeRobot 0.7) take the first core
+once those tests are done."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
@@ -135,11 +137,22 @@ def recipe_saliency_job(factory: pytest.TempPathFactory, jobs: dict[str, Job]) -
                lane_env(work), work, 300)
 
 
-def stock_loop_job(factory: pytest.TempPathFactory, jobs: dict[str, Job]) -> Job:
-    work = factory.mktemp("stock_loop")
-    env = lane_env(work, EPISODES="2", STEPS="3", BATCH="2", CHUNK="10", ROLLOUT_EPISODES="1", ROLLOUT_S="2",
-                   EVAL_EPISODES="1", EVAL_STEPS="20")
-    return Job("examples/sim_workflow.sh", ["bash", str(EXAMPLES / "sim_workflow.sh"), str(work)], env, work, 600)
+#: the shortened examples/sim_workflow.sh of the stock-loop tests, per LeRobot version: episodes recorded
+STOCK_LOOP_EPISODES = {"lerobot06": 2, "lerobot07": 1}
+
+
+def stock_loop_job(factory: pytest.TempPathFactory, jobs: dict[str, Job], version: str = "lerobot06") -> Job:
+    work = factory.mktemp(f"stock_loop_{version}")
+    env = lane_env(work, EPISODES=str(STOCK_LOOP_EPISODES[version]), STEPS="3", BATCH="2", CHUNK="10",
+                   ROLLOUT_EPISODES="1", ROLLOUT_S="2", EVAL_EPISODES="1", EVAL_STEPS="20")
+    argv = ["bash", str(EXAMPLES / "sim_workflow.sh"), str(work)]
+    if version == "lerobot07":  # the same run on LeRobot 0.7: scripts/lerobot07.sh's overlay first on the path
+        overlay = os.environ.get("SPECTROBOT_LEROBOT07")
+        if overlay is None:  # the test reading it skips (or fails in CI) with the reason
+            argv = [sys.executable, "-c", "raise SystemExit('no LeRobot 0.7 overlay')"]
+        else:
+            env["PYTHONPATH"] = os.pathsep.join(p for p in (overlay, os.environ.get("PYTHONPATH")) if p)
+    return Job(f"examples/sim_workflow.sh [{version}]", argv, env, work, 600)
 
 
 # The lane: the long runs of the session, each once, as processes of their own, one after the other in a
@@ -149,7 +162,12 @@ def stock_loop_job(factory: pytest.TempPathFactory, jobs: dict[str, Job]) -> Job
 # - a test module's own: `LANE_JOBS = {name: make}` in the module, make(work) -> {"argv": [...], "env": {...}
 #   (default: lane_env(work)), "timeout": s (default 300)} with `work` a folder of the job's own, run when a
 #   selected test of the module asks for the `lane` fixture; such a test reads it as `lane[name].result()`.
-FIXTURE_JOBS = {"recipe": recipe_job, "recipe_saliency": recipe_saliency_job, "stock_loop": stock_loop_job}
+# SIDE_JOBS run on the main thread's core once it is free: in a thread of their own, started when the first
+# test that reads a lane job starts (the tests that read none are done then; from there the main thread
+# mostly waits for the lane), and read last.
+FIXTURE_JOBS = {"recipe": recipe_job, "recipe_saliency": recipe_saliency_job, "stock_loop": stock_loop_job,
+                "stock_loop_lerobot07": partial(stock_loop_job, version="lerobot07")}
+SIDE_JOBS = ("stock_loop_lerobot07",)
 
 
 def _module_jobs(items: list[pytest.Item]) -> dict[str, tuple[object, str]]:
@@ -165,14 +183,23 @@ def _module_jobs(items: list[pytest.Item]) -> dict[str, tuple[object, str]]:
     return found
 
 
+def _fixture_jobs(item: pytest.Item) -> list[str]:
+    """The fixture jobs `item` reads: fixtures it asks for, and fixture names a fixture of it is parametrized
+    with (read with `request.getfixturevalue(request.param)`, as tests/e2e/test_stock_loop.py does)."""
+    names = [n for n in getattr(item, "fixturenames", ()) if n in FIXTURE_JOBS]
+    params = getattr(getattr(item, "callspec", None), "params", {})
+    return names + [v for v in params.values() if isinstance(v, str) and v in FIXTURE_JOBS]
+
+
 def _lane_order(items: list[pytest.Item]) -> list[str]:
-    needed = {f for item in items for f in getattr(item, "fixturenames", ()) if f in FIXTURE_JOBS}
-    return [*_module_jobs(items), *(name for name in FIXTURE_JOBS if name in needed)]
+    needed = {name for item in items for name in _fixture_jobs(item)}
+    lane = [name for name in FIXTURE_JOBS if name in needed and name not in SIDE_JOBS]
+    return [*_module_jobs(items), *lane, *(name for name in SIDE_JOBS if name in needed)]
 
 
 def _waits_for(item: pytest.Item, order: list[str]) -> int:
     """1 + the lane position of the last job `item` reads (0: none)."""
-    names = [n for n in getattr(item, "fixturenames", ()) if n in FIXTURE_JOBS]
+    names = _fixture_jobs(item)
     if "lane" in getattr(item, "fixturenames", ()):
         names += list(getattr(getattr(item, "module", None), "LANE_JOBS", {}))
     return max((order.index(n) + 1 for n in names if n in order), default=0)
@@ -193,7 +220,10 @@ def pytest_collection_finish(session: pytest.Session) -> None:
 
 
 def pytest_runtest_logstart(nodeid: str) -> None:
-    _LANE.setdefault("first", {}).setdefault(_LANE.get("groups", {}).get(nodeid), time.monotonic())
+    group = _LANE.get("groups", {}).get(nodeid)
+    _LANE.setdefault("first", {}).setdefault(group, time.monotonic())
+    if group != "(none)":
+        _LANE.setdefault("main_free", threading.Event()).set()  # the side jobs may start
 
 
 def pytest_runtest_logfinish(nodeid: str) -> None:
@@ -215,10 +245,15 @@ def _lane(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFacto
         spec = declared[name][0].LANE_JOBS[name](work)
         jobs[name] = Job(name, spec["argv"], spec.get("env") or lane_env(work), work, spec.get("timeout", 300))
     lock, stopping = threading.Lock(), threading.Event()
+    main_free = _LANE.setdefault("main_free", threading.Event())  # set by the first test that reads a job
 
-    def run_all() -> None:
+    def run_all(names: list[str], after: threading.Event | None) -> None:
         try:
-            for job in jobs.values():
+            if after is not None:
+                while not (after.wait(1) or stopping.is_set()):
+                    pass
+            for name in names:
+                job = jobs[name]
                 with lock:  # no job starts once the session stops the lane
                     if stopping.is_set():
                         return
@@ -228,18 +263,23 @@ def _lane(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFacto
                 job.span = (started, time.monotonic())
                 job.done.set()
         finally:
-            for job in jobs.values():
-                job.done.set()  # one that never started (or could not) has returncode None
+            for name in names:
+                jobs[name].done.set()  # one that never started (or could not) has returncode None
 
-    thread = threading.Thread(target=run_all, name="pytest-lane", daemon=True)
+    side = [name for name in jobs if name in SIDE_JOBS]
+    threads = [threading.Thread(target=run_all, args=([n for n in jobs if n not in side], None), name="pytest-lane",
+                                daemon=True),
+               threading.Thread(target=run_all, args=(side, main_free), name="pytest-lane-side", daemon=True)]
     _LANE.update(jobs=jobs, start=time.monotonic())
-    thread.start()
+    for thread in threads:
+        thread.start()
     yield jobs
     with lock:
         stopping.set()
     for job in jobs.values():
         job.stop()
-    thread.join(60)
+    for thread in threads:
+        thread.join(60)
 
 
 def pytest_terminal_summary(terminalreporter) -> None:
@@ -251,7 +291,8 @@ def pytest_terminal_summary(terminalreporter) -> None:
         first, last = _LANE.get("first", {}), _LANE.get("last", {})
         for name, span in [("(none)", None), *spans]:
             if span is not None:
-                terminalreporter.write_line(f"lane  {span[0] - start:6.1f} s .. {span[1] - start:6.1f} s  {name}")
+                where = "side " if name in SIDE_JOBS else "lane "
+                terminalreporter.write_line(f"{where} {span[0] - start:6.1f} s .. {span[1] - start:6.1f} s  {name}")
             if name in first and name in last:
                 terminalreporter.write_line(f"tests {first[name] - start:6.1f} s .. {last[name] - start:6.1f} s  "
                                             f"reading {name}")
@@ -299,8 +340,20 @@ def recipe_saliency(lane: dict[str, Job], recipe: Recipe) -> Job:
 
 @pytest.fixture(scope="session")
 def stock_loop(lane: dict[str, Job]) -> Path:
-    """The folder of a finished examples/sim_workflow.sh run: 2 recorded episodes, ACT trained 3 steps, 1
-    rollout and 1 eval episode."""
+    """The folder of a finished examples/sim_workflow.sh run on the venv's LeRobot (0.6.1): 2 recorded
+    episodes, ACT trained 3 steps, 1 rollout and 1 eval episode."""
     job = lane["stock_loop"]
+    job.output()
+    return job.work
+
+
+@pytest.fixture(scope="session")
+def stock_loop_lerobot07(lane: dict[str, Job]) -> Path:
+    """The same run on LeRobot 0.7.x (scripts/lerobot07.sh's overlay), 1 recorded episode."""
+    if os.environ.get("SPECTROBOT_LEROBOT07") is None:
+        from system_parts import LEROBOT07, missing
+
+        missing("LeRobot 0.7 (SPECTROBOT_LEROBOT07, the overlay scripts/lerobot07.sh builds)", LEROBOT07)
+    job = lane["stock_loop_lerobot07"]
     job.output()
     return job.work

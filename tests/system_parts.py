@@ -1,6 +1,7 @@
-"""The system parts the tests drive (openDAQ's wheel, a C compiler, the ARM compiler, Xvfb, PortAudio,
-PulseAudio, LeRobot's diffusion extra). A test whose part is missing is skipped here, with its reason in
-the summary (`-rs`), and fails where `CI=true`: a CI run never passes by skipping what it was meant to test.
+"""The system parts the tests drive (openDAQ's wheel, a C compiler, the ARM compiler, Xvfb, PortAudio, PulseAudio,
+LeRobot's diffusion extra, the LeRobot 0.7 overlay of scripts/lerobot07.sh). A test whose part is missing is
+skipped here, with its reason in the summary (`-rs`), and fails where `CI=true`: a CI run never passes by
+skipping what it was meant to test.
 """
 
 from __future__ import annotations
@@ -47,3 +48,4 @@ XVFB = "Xvfb", "apt-get install --no-install-recommends xvfb"
 PORTAUDIO = "apt-get install --no-install-recommends libportaudio2, and pip install -e '.[dev]' (sounddevice)"
 PULSEAUDIO = "apt-get install --no-install-recommends pulseaudio pulseaudio-utils libasound2-plugins"
 DIFFUSERS = "pip install -e '.[dev]' (or pip install 'diffusers>=0.38,<0.40')"
+LEROBOT07 = "run the tests through scripts/test.sh, which builds it (scripts/lerobot07.sh says why it could not)"

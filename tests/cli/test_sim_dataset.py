@@ -33,6 +33,8 @@ def dataset(lane):
     result = job.result()
     assert result.returncode == 0, result.stderr[-3000:]
     assert "x real time, 2 jobs" in result.stdout
+    # --progress=false: no bar, not even the datasets library's "Map:" per saved episode
+    assert "Map:" not in result.stderr and "it/s" not in result.stderr
     return job.work / "dataset"
 
 

@@ -1,42 +1,70 @@
 """The whole stock LeRobot loop on the simulated shake-sort world, through the real console scripts:
 examples/sim_workflow.sh runs lerobot-record -> lerobot-train (ACT) -> lerobot-rollout -> lerobot-eval
-(2 short episodes, 3 train steps, 1 rollout and 1 eval episode). No LeRobot code is changed."""
+(2 short episodes, 3 train steps, 1 rollout and 1 eval episode), on the venv's LeRobot 0.6.1 and again
+(1 episode) on LeRobot 0.7.x (scripts/lerobot07.sh's overlay). No LeRobot code is changed."""
 
 from __future__ import annotations
 
 import json
+import os
 import runpy
+import subprocess
+import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
 from cli.conftest import run_in_process
+from conftest import STOCK_LOOP_EPISODES
 
 from spectrobot_lerobot.episodes import read_episodes
 
 SCRIPT = Path(__file__).parents[2] / "examples" / "sim_workflow.sh"
 
 
+@dataclass(frozen=True)
+class Run:
+    """A finished examples/sim_workflow.sh run (tests/conftest.py runs it once per LeRobot version, as a
+    process of its own, in the lane)."""
+
+    work: Path
+    lerobot: str  # the LeRobot version that ran it
+    episodes: int  # recorded
+
+
+@pytest.fixture(scope="module", params=["stock_loop", "stock_loop_lerobot07"], ids=["lerobot06", "lerobot07"])
+def run(request: pytest.FixtureRequest) -> Run:
+    work = request.getfixturevalue(request.param)
+    version = "lerobot07" if request.param.endswith("lerobot07") else "lerobot06"
+    env = {**os.environ, "PYTHONPATH": os.environ.get("SPECTROBOT_LEROBOT07", "")} if version == "lerobot07" else None
+    lerobot = subprocess.run([sys.executable, "-c", "import importlib.metadata as m; print(m.version('lerobot'))"],
+                             env=env, capture_output=True, text=True, check=True).stdout.strip()
+    assert lerobot.startswith({"lerobot06": "0.6.", "lerobot07": "0.7."}[version]), lerobot
+    return Run(work, lerobot, STOCK_LOOP_EPISODES[version])
+
+
 @pytest.fixture(scope="module")
 def workdir(stock_loop: Path) -> Path:
-    """examples/sim_workflow.sh's folder (tests/conftest.py runs it once, as a process of its own, in the lane)."""
+    """The LeRobot 0.6.1 run's folder, for what only our own tools read."""
     return stock_loop
 
 
 @pytest.mark.slow
 @pytest.mark.timeout(660)
-def test_record_writes_tactile_video_and_labels(workdir: Path):
+def test_record_writes_tactile_video_and_labels(run: Run):
     from lerobot.datasets import LeRobotDataset
 
+    workdir = run.work
     root = workdir / "dataset"
     info = json.loads((root / "meta" / "info.json").read_text())
     tactile = info["features"]["observation.images.tactile"]
     assert tactile["dtype"] == "video" and tactile["shape"] == [224, 224, 3] and info["fps"] == 30
     assert tactile["info"]["video.fps"] == 30
     assert info["features"]["observation.state"]["shape"] == [6]
-    assert info["total_episodes"] == 2 and info["total_frames"] > 550
+    assert info["total_episodes"] == run.episodes and info["total_frames"] > 275 * run.episodes
     labels = read_episodes([workdir / "record_labels.jsonl"])
-    assert [e.episode for e in labels] == [0, 1] and all(e.success for e in labels)  # the expert sorts right
+    assert [e.episode for e in labels] == list(range(run.episodes)) and all(e.success for e in labels)  # sorted
     ds = LeRobotDataset("local/shake_sort", root=root)
     frame = ds[int(ds.meta.episodes["dataset_to_index"][0]) - 30]["observation.images.tactile"].numpy()
     grey = np.round(frame * 255)
@@ -63,11 +91,12 @@ def test_the_main_jobs_class_figure_draws_from_the_recording(workdir: Path):
 
 @pytest.mark.slow
 @pytest.mark.timeout(660)
-def test_train_rollout_and_eval_outputs(workdir: Path):
-    from lerobot.policies.act.modeling_act import ACTPolicy
-
-    policy = ACTPolicy.from_pretrained(workdir / "train" / "checkpoints" / "last" / "pretrained_model")
-    assert "observation.images.tactile" in policy.config.input_features
+def test_train_rollout_and_eval_outputs(run: Run):
+    workdir = run.work
+    # read as saved: this process runs LeRobot 0.6.1, whose ACTConfig refuses 0.7's new fields (the rollout
+    # and the eval below loaded the policy with the LeRobot that trained it)
+    config = json.loads((workdir / "train" / "checkpoints" / "last" / "pretrained_model" / "config.json").read_text())
+    assert config["type"] == "act" and "observation.images.tactile" in config["input_features"]
     info = json.loads((workdir / "rollout_dataset" / "meta" / "info.json").read_text())
     assert info["total_episodes"] == 1 and "observation.images.tactile" in info["features"]
     rollout = read_episodes([workdir / "rollout"])
@@ -77,6 +106,9 @@ def test_train_rollout_and_eval_outputs(workdir: Path):
     labels = read_episodes([workdir / "eval"])
     assert len(labels) == 1 and labels[0].chosen is None and not labels[0].success  # 3 steps learn nothing
     assert (labels[0].episode, labels[0].seed) == (1000, 1000)  # held out: the dataset holds episodes 0, 1
+    saved = json.loads((workdir / "train" / "checkpoints" / "last" / "pretrained_model" / "train_config.json")
+                       .read_text())
+    assert saved["dataset"]["root"] == str(workdir / "dataset"), run.lerobot  # trained on this run's recording
     from spectrobot_lerobot.cli.report import build_report
 
     assert build_report([str(workdir / "eval")])["eval_info_checks"][0]["agrees"]
@@ -84,8 +116,8 @@ def test_train_rollout_and_eval_outputs(workdir: Path):
 
 @pytest.mark.slow
 @pytest.mark.timeout(660)
-def test_sim_dataset_writes_what_lerobot_record_writes(workdir: Path, tmp_path: Path):
-    recorded = json.loads((workdir / "dataset" / "meta" / "info.json").read_text())
+def test_sim_dataset_writes_what_lerobot_record_writes(run: Run, tmp_path: Path):
+    recorded = json.loads((run.work / "dataset" / "meta" / "info.json").read_text())
     root = tmp_path / "sim"
     from spectrobot_lerobot.cli.sim_dataset import main  # its installed script runs in tests/cli/test_sim_dataset.py
 

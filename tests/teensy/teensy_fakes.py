@@ -29,14 +29,24 @@ def compiler() -> str | None:
     return os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
 
 
+def _flags(ring_slots: int | None) -> list[str]:
+    return [*C_FLAGS, *([f"-DSB_RING_SLOTS={ring_slots}"] if ring_slots is not None else [])]
+
+
+def build_fake_device(out: Path, cc: str, ring_slots: int | None = TEST_RING_SLOTS) -> Path:
+    """The fake device, warning-free; `ring_slots` None keeps the firmware's own ring (the benchmarks)."""
+    fake = out / "fake_device"
+    subprocess.run([cc, *_flags(ring_slots), "-o", str(fake), str(FIRMWARE / "host" / "fake_device.c"),
+                    *map(str, C_SOURCES)], check=True)
+    return fake
+
+
 def build(out: Path, cc: str) -> dict[str, Path]:
-    """The fake device and a shared library of spectrobot_frame.c, both warning-free."""
-    fake, lib = out / "fake_device", out / "libspectrobot_frame.so"
-    flags = [*C_FLAGS, f"-DSB_RING_SLOTS={TEST_RING_SLOTS}"]
-    subprocess.run([cc, *flags, "-o", str(fake), str(FIRMWARE / "host" / "fake_device.c"), *map(str, C_SOURCES)],
+    """The fake device and a shared library of spectrobot_frame.c, both warning-free, with the test ring."""
+    lib = out / "libspectrobot_frame.so"
+    subprocess.run([cc, *_flags(TEST_RING_SLOTS), "-shared", "-fPIC", "-o", str(lib), *map(str, C_SOURCES)],
                    check=True)
-    subprocess.run([cc, *flags, "-shared", "-fPIC", "-o", str(lib), *map(str, C_SOURCES)], check=True)
-    return {"fake_device": fake, "lib": lib}
+    return {"fake_device": build_fake_device(out, cc), "lib": lib}
 
 
 def expected_codes(channel: int, scans: np.ndarray) -> np.ndarray:

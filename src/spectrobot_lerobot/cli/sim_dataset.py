@@ -72,7 +72,7 @@ class SimDatasetConfig:
     labels_path: Path | None = None  # default: <root>/spectrobot_episodes.jsonl
     video: VideoConfig = field(default_factory=VideoConfig)
     jobs: int = 2  # worker processes; each writes a share of the episodes, then they are merged in order
-    progress: bool = True  # show progress bars
+    progress: bool = True  # show progress bars (on a terminal only)
 
     def __post_init__(self) -> None:
         if self.root is None:
@@ -127,6 +127,10 @@ def _write_share(cfg: SimDatasetConfig, root: Path, episodes: range, position: i
     from lerobot.utils.feature_utils import build_dataset_frame
 
     logging.getLogger("libav").setLevel(logging.ERROR)
+    if not (cfg.progress and sys.stderr.isatty()):  # the datasets library's "Map:" bars, one per saved episode
+        import datasets
+
+        datasets.disable_progress_bars()
     features = dataset_features(cfg)
     dataset = LeRobotDataset.create(cfg.repo_id, cfg.fps, features, root=root, robot_type="spectrobot_sim_so101",
                                     use_videos=True, rgb_encoder=_encoder(cfg), streaming_encoding=True,
