@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig, render_spectrogram
+from spectrobot_lerobot.errors import CameraConfigError
 from spectrobot_lerobot.frames import render_frame
 from spectrobot_lerobot.sources import SimulatedSourceConfig
 from spectrobot_lerobot.sources.simulated import SimulatedSignal
@@ -47,8 +48,10 @@ def test_the_offline_render_of_three_channels_matches_three_grey_renders():
 
 
 def test_channels_are_checked_by_the_source_type():
-    with pytest.raises(ValueError, match="channels: 9 is invalid for source type 'simulated'"):
+    with pytest.raises(CameraConfigError) as err:  # a ValueError, as draccus and LeRobot expect
         SpectrobotCameraConfig(channels=[0, 9])
+    assert err.value.problems == ["channels[1]=9 is invalid for source type 'simulated': allowed 0..7 or 'ch0'..'ch7'"]
+    assert str(err.value) == CameraConfigError.PREFIX + err.value.problems[0] and isinstance(err.value, ValueError)
     with pytest.raises(ValueError, match="one to three"):
         SpectrobotCameraConfig(channels=[0, 1, 2, 3])
     with pytest.raises(ValueError, match="each channel may appear once"):

@@ -20,7 +20,7 @@ import sys
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from contextvars import ContextVar
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +30,9 @@ from draccus.utils import DecodingError, ParsingError
 from lerobot.cameras.configs import CameraConfig
 
 from .checks import bool_problem, number_problem, text_problem
+from .dsp.decimate import MAX_FACTOR
 from .dsp.spectrogram import SpectrogramSettings, settings_problems
+from .errors import CameraConfigError
 from .listen import ListenSettings
 from .sensors import sensor_preset
 from .sources import SimulatedSourceConfig, SourceConfig
@@ -40,7 +42,7 @@ SPECTROGRAM_FIELDS = ("n_fft", "f_min", "f_max", "db_min", "db_max", "window", "
 DEFAULT_DB_WINDOW = (SpectrogramSettings.db_min, SpectrogramSettings.db_max)  # one definition: the DSP's
 MAX_FPS = 240
 MAX_WARMUP_S = 600.0
-MAX_DECIMATE = 64
+MAX_DECIMATE = MAX_FACTOR  # the decimator's bound, checked at configuration time
 
 
 @CameraConfig.register_subclass("spectrobot")
@@ -105,7 +107,7 @@ class SpectrobotCameraConfig(CameraConfig):
         elif not problems and self.listen is not None and (listen := self.listen_problems(self.listen)):
             problems.append("listen: " + "; ".join(listen))
         if problems:
-            raise ValueError(ERROR_PREFIX + "; ".join(problems))
+            raise CameraConfigError(problems)
 
     @property
     def sample_rate(self) -> float:
@@ -139,14 +141,8 @@ class SpectrobotCameraConfig(CameraConfig):
                     "[0, 1, 2] (R, G, B)"]
         if len(set(map(str, self.channels))) != len(self.channels):
             return [f"channels={list(self.channels)!r} is invalid: each channel may appear once"]
-        problems = []
-        for channel in self.channels:
-            try:
-                replace(self.source, channel=channel)  # the source type's own channel check
-            except ValueError as exc:
-                problems.append(str(exc).removeprefix("Invalid spectrobot camera config: ")
-                                .replace("source.channel=", "channels: "))
-        return problems
+        return [problem for i, channel in enumerate(self.channels)  # the source type's own channel check
+                for problem in self.source.channel_problems(channel, f"channels[{i}]")]
 
     def _apply_sensor_preset(self) -> list[str]:
         """Fill the preset fields left at None: from the `sensor` preset (its chain picked by the source),
@@ -196,9 +192,6 @@ def _listen_type_problem(value: Any) -> str:
             "{output: default, gain_db: 20}")
 
 
-ERROR_PREFIX = "Invalid spectrobot camera config: "
-
-
 def camera_config(values: Mapping[str, Any] | SpectrobotCameraConfig | None = None,
                   default_source: str | None = None) -> SpectrobotCameraConfig:
     """A camera config from a mapping as written in YAML or `--robot.cameras` (nested `source` included),
@@ -208,7 +201,7 @@ def camera_config(values: Mapping[str, Any] | SpectrobotCameraConfig | None = No
         return values
     raw = dict(values or {})
     if raw.pop("type", "spectrobot") != "spectrobot":
-        raise ValueError(ERROR_PREFIX + "type must be spectrobot")
+        raise CameraConfigError("type must be spectrobot")
     if default_source is not None:
         source = raw.get("source")
         if source is None:
@@ -219,7 +212,7 @@ def camera_config(values: Mapping[str, Any] | SpectrobotCameraConfig | None = No
         with strict_numbers():
             return draccus.decode(SpectrobotCameraConfig, raw)
     except (ParsingError, TypeError) as exc:
-        raise ValueError(ERROR_PREFIX + config_error_message(exc, raw=raw)) from None
+        raise CameraConfigError(config_error_message(exc, raw=raw)) from None
 
 
 def config_error_message(exc: BaseException, prefix: Sequence[str] = (), raw: Mapping[str, Any] | None = None) -> str:
@@ -244,10 +237,12 @@ def config_error_message(exc: BaseException, prefix: Sequence[str] = (), raw: Ma
             given = text.rsplit(", got ", 1)[-1]
             return (f"source={given!r} is invalid: give a mapping with the source's type, e.g. source: "
                     f"{{type: teensy, port: /dev/ttyACM0}}; types: {', '.join(sorted(source_names()))}")
+        elif isinstance(chain, CameraConfigError):
+            return "; ".join(chain.problems)
         elif not isinstance(chain, ParsingError):
-            return str(chain).removeprefix(ERROR_PREFIX)
+            return str(chain)
         chain = chain.__cause__ or chain.__context__
-    return str(exc).removeprefix(ERROR_PREFIX)
+    return "; ".join(exc.problems) if isinstance(exc, CameraConfigError) else str(exc)
 
 
 def _dotted(key_path: Sequence[str], prefix: Sequence[str]) -> str:
@@ -386,8 +381,8 @@ def _refused_camera_line(exc: BaseException) -> str | None:
         return None
     chain: BaseException | None = exc
     while chain is not None:
-        if isinstance(chain, ValueError) and str(chain).startswith(ERROR_PREFIX):
-            return f"spectrobot: invalid camera: {str(chain).removeprefix(ERROR_PREFIX)}"
+        if isinstance(chain, CameraConfigError):
+            return f"spectrobot: invalid camera: {'; '.join(chain.problems)}"
         chain = chain.__cause__ or chain.__context__
     return None
 

@@ -6,6 +6,7 @@ from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnected
 
 __all__ = [
     "DeviceAlreadyConnectedError",
+    "CameraConfigError",
     "DeviceNotConnectedError",
     "SourceConfigError",
     "SourceConnectionError",
@@ -27,6 +28,17 @@ class SourceSdkMissingError(SourceConnectionError):
 
 class SourceLostError(DeviceNotConnectedError):
     """A device that was streaming stopped answering (server killed, cable pulled, port closed)."""
+
+
+class CameraConfigError(ValueError):
+    """A camera config (its `source` included) with invalid settings: `problems` holds one line per setting,
+    naming it, the value given and what is allowed; the message is PREFIX and those lines."""
+
+    PREFIX = "Invalid spectrobot camera config: "
+
+    def __init__(self, problems: list[str] | str) -> None:
+        self.problems = [problems] if isinstance(problems, str) else list(problems)
+        super().__init__(self.PREFIX + "; ".join(self.problems))
 
 
 class SourceConfigError(ValueError):

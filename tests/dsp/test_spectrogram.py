@@ -219,3 +219,15 @@ def test_psd_equals_scipys_short_time_fft(seed):
     np.testing.assert_allclose(times, t_ref[len(t_ref) - shown:], rtol=1e-12)
     if shown:
         np.testing.assert_allclose(psd, p_ref[s.band, p_ref.shape[1] - shown:], rtol=1e-9, atol=0)
+
+
+@pytest.mark.parametrize("n", [5_000, 60_000])  # shorter than one image history (black columns), and longer
+def test_the_image_comes_with_its_time_axis(n):
+    fs, kw = 20_000.0, {"n_fft": 256, "width": 64, "height": 32}
+    x = np.random.default_rng(3).standard_normal(n)
+    image, times = render_spectrogram(x, fs, with_times=True, **kw)
+    np.testing.assert_array_equal(image, render_spectrogram(x, fs, **kw))
+    _, shown, psd = spectrogram_psd(x, fs, **kw)
+    assert times.shape == (64,) and np.all(np.diff(times) == pytest.approx(128 / fs))
+    np.testing.assert_allclose(times[64 - psd.shape[1]:], shown)  # the drawn columns: spectrogram_psd's axis
+    assert (times[:64 - psd.shape[1]] <= 0).all() and not image[:, :64 - psd.shape[1]].any()  # before the start

@@ -7,6 +7,8 @@ goes wrong (every fault, with its exact outcome) is the fault matrix, tests/faul
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -193,3 +195,18 @@ def test_replies_that_answer_no_pending_command_are_ignored():
     assert source._replies == {}
     source._handle(frames[2:])
     assert list(source._replies) == [41] and source._replies[41].command == tp.STOP
+
+
+def test_without_pyserial_find_and_connect_say_how_to_install():
+    # one error for a missing SDK on every backend: discovery does not report "nothing found" instead
+    code = (
+        "import sys; sys.modules['serial'] = None\n"  # as if pyserial were not installed
+        "from spectrobot_lerobot.sources.teensy import TeensySource, TeensySourceConfig\n"
+        "from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig\n"
+        "for call in (TeensySource.find,\n"
+        "             SpectrobotCamera(SpectrobotCameraConfig(source=TeensySourceConfig(port='/dev/null'))).connect):\n"
+        "    try:\n        call()\n    except Exception as exc:\n        print(type(exc).__name__, exc)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True).stdout
+    lines = out.splitlines()
+    assert len(lines) == 2 and all(line.startswith("SourceSdkMissingError") for line in lines), out
+    assert all("lerobot_camera_spectrobot[teensy]" in line for line in lines), out

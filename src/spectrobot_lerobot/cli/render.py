@@ -24,6 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..config import MAX_FPS, SpectrobotCameraConfig
+from ..errors import CameraConfigError
 from ..frames import FrameMaker
 from ..limits import MAX_SAMPLE_RATE
 from ..replay import push_known
@@ -100,7 +101,8 @@ def file_camera(settings: dict[str, Any], rate: float, name: str) -> SpectrobotC
     try:
         return SpectrobotCameraConfig(source=RecordingSourceConfig(sample_rate=rate), **values)
     except (ValueError, TypeError) as exc:
-        raise CliError(f"{str(exc).removeprefix('Invalid spectrobot camera config: ')} (on {name}, sampled at "
+        problems = "; ".join(exc.problems) if isinstance(exc, CameraConfigError) else str(exc)
+        raise CliError(f"{problems} (on {name}, sampled at "
                        f"{rate:g} S/s)") from None
 
 

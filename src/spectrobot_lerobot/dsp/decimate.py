@@ -115,5 +115,22 @@ class Decimator:
 
 
 def decimate(samples: np.ndarray, factor: int, first_index: int = 0) -> tuple[np.ndarray, int | None]:
-    """Offline: the outputs the streaming decimator makes from this whole array."""
+    """Offline: the outputs the streaming decimator makes from this whole array.
+
+    Parameters
+    ----------
+    samples : ndarray, shape (n,) or (n, channels)
+        Oldest first, at the input rate.
+    factor : int
+        1..MAX_FACTOR; the output rate is the input rate / factor.
+    first_index : int
+        Input stream index of samples[0].
+
+    Returns
+    -------
+    out : ndarray, shape (m,) or (m, channels)
+        The low-passed samples at the output rate (the filter's delay compensated).
+    first_out : int or None
+        Output stream index of out[0] (None: no output yet).
+    """
     return Decimator(factor, 1 if np.ndim(samples) == 1 else np.shape(samples)[1]).push(samples, first_index)

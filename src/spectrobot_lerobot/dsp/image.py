@@ -59,7 +59,18 @@ class ColumnImager:
         self._offset = np.float32(-settings.db_min * scale)
 
     def columns(self, psd: np.ndarray) -> np.ndarray:
-        """(k, bins) PSD -> (height, k) uint8, highest frequency in row 0."""
+        """Image columns of PSD columns: the dB window mapped to 0..255, bins area-averaged onto the rows.
+
+        Parameters
+        ----------
+        psd : ndarray, shape (k, bins)
+            k PSD columns (unit^2/Hz) over the settings' band; NaN where samples were missing.
+
+        Returns
+        -------
+        pixels : ndarray, shape (height, k), uint8
+            Highest frequency in row 0; a NaN column is 0 (black).
+        """
         # float32 from here: a pixel is 0.27 dB in the default window, float32 keeps 1e-5 dB
         logs = np.maximum(psd, PSD_FLOOR).astype(np.float32)
         np.log10(logs, out=logs)

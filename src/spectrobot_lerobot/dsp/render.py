@@ -60,7 +60,7 @@ def spectrogram_psd(samples: np.ndarray, sample_rate: float, *, n_fft: int = _D.
 def render_spectrogram(samples: np.ndarray, sample_rate: float, *, n_fft: int = _D.n_fft, f_min: float = _D.f_min,
                        f_max: float | None = _D.f_max, db_min: float = _D.db_min, db_max: float = _D.db_max,
                        window: str = _D.window, tukey_alpha: float = _D.tukey_alpha, width: int = _D.width,
-                       height: int = _D.height) -> np.ndarray:
+                       height: int = _D.height, with_times: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """The camera image for the newest full history of a 1-D sample array.
 
     Parameters
@@ -72,12 +72,17 @@ def render_spectrogram(samples: np.ndarray, sample_rate: float, *, n_fft: int = 
         S/s of `samples`.
     n_fft, f_min, f_max, db_min, db_max, window, tukey_alpha, width, height
         The spectrogram settings (SpectrogramSettings; db_min/db_max in dB re 1 unit^2/Hz).
+    with_times : bool
+        Also return the image's time axis.
 
     Returns
     -------
     image : ndarray, shape (height, width, 3), uint8
         Grey replicated to 3 planes; lowest frequency in the bottom row, newest column on the right
         (columns before the array's start black).
+    times : ndarray, shape (width,), only with `with_times`
+        s from the first sample to the centre of each column's segment, oldest first (<= 0 for the
+        black columns before the array's start; spectrogram_psd's `times` for the others).
     """
     s = _settings(sample_rate, n_fft, f_min, f_max, db_min, db_max, window, tukey_alpha, width, height)
     _, _, psd = spectrogram_psd(samples, sample_rate, n_fft=n_fft, f_min=f_min, f_max=f_max, db_min=db_min,
@@ -86,4 +91,8 @@ def render_spectrogram(samples: np.ndarray, sample_rate: float, *, n_fft: int = 
     pixels = np.zeros((s.height, s.width), dtype=np.uint8)
     if psd.shape[1]:
         pixels[:, s.width - psd.shape[1]:] = imager.columns(psd.T)
-    return imager.to_rgb(pixels)
+    image = imager.to_rgb(pixels)
+    if not with_times:
+        return image
+    total = s.complete_columns(len(np.asarray(samples)))
+    return image, (np.arange(total - s.width, total) * s.hop + s.n_fft / 2) / s.sample_rate

@@ -107,8 +107,19 @@ class SpectrogramSettings:
 
 
 def settings_problems(values: dict) -> list[str]:
-    """Every invalid spectrogram setting in `values`, each message naming field, value and what is allowed.
-    Every number must be finite and bounded (MAX_IMAGE pixels a side, MAX_HISTORY samples per image)."""
+    """Every invalid spectrogram setting in `values`.
+
+    Parameters
+    ----------
+    values : dict
+        SpectrogramSettings field names to values (sample_rate S/s, f_min/f_max Hz, db_min/db_max dB, ...).
+
+    Returns
+    -------
+    problems : list of str
+        One message per invalid field, naming the field, the value and what is allowed (empty: valid).
+        Every number must be finite and bounded (MAX_IMAGE pixels a side, MAX_HISTORY samples per image).
+    """
     problems: list[str] = []
     fs = values.get("sample_rate")
     if problem := number_problem("sample_rate", fs, MIN_SAMPLE_RATE, MAX_SAMPLE_RATE, unit="S/s"):

@@ -52,8 +52,21 @@ class StreamingSpectrogram:
         return self.origin + self._tail_start + self._tail.shape[1]
 
     def push(self, samples: np.ndarray, first_index: int | None = None) -> int:
-        """Add samples, shape (n,) for one channel or (n, channels). `first_index` is the stream index of
-        samples[0] (None: right after the previous push). Returns the number of new columns."""
+        """Add samples and draw every column they complete.
+
+        Parameters
+        ----------
+        samples : ndarray, shape (n,) for one channel or (n, channels)
+            In the source's unit, oldest first; NaN marks a lost sample.
+        first_index : int or None
+            Stream index of samples[0]; None: right after the previous push. A jump forward is a gap (its
+            columns are drawn black), a jump backward is refused.
+
+        Returns
+        -------
+        columns : int
+            The number of new image columns.
+        """
         x = np.asarray(samples, dtype=np.float64)
         x = x[:, None] if x.ndim == 1 else x
         if x.ndim != 2 or x.shape[1] != self.channels:

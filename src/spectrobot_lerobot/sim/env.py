@@ -35,6 +35,7 @@ from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 from ..checks import number_problem
 from ..config import SpectrobotCameraConfig, camera_config
 from ..episodes import write_episode
+from ..errors import CameraConfigError
 from ..frames import FrameMaker
 from .expert import Plan, expert_action
 from .world import JOINTS, World
@@ -48,8 +49,8 @@ def sim_camera(tactile: dict | None) -> SpectrobotCameraConfig:
     """The simulated gripper's camera config from `--env.tactile`-style settings (source: {type: sim_world})."""
     camera = camera_config(tactile, default_source="sim_world")
     if camera.source.type != "sim_world":
-        raise ValueError(f"Invalid spectrobot camera config: source.type={camera.source.type!r} is invalid here: "
-                         "the simulated gripper's sensor is source type 'sim_world'")
+        raise CameraConfigError(f"source.type={camera.source.type!r} is invalid here: the simulated gripper's "
+                                "sensor is source type 'sim_world'")
     return camera
 
 

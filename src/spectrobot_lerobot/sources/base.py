@@ -28,7 +28,7 @@ import draccus
 import numpy as np
 
 from ..checks import number_problem
-from ..errors import SourceConfigError, SourceLostError, SourceSdkMissingError
+from ..errors import CameraConfigError, SourceConfigError, SourceLostError, SourceSdkMissingError
 from ..limits import MAX_SAMPLE_RATE
 
 log = logging.getLogger(__name__)
@@ -104,20 +104,24 @@ class SourceConfig(draccus.ChoiceRegistry, abc.ABC):
     def __post_init__(self) -> None:
         problems = self.problems()
         if problems:
-            raise ValueError("Invalid spectrobot camera config: " + "; ".join(problems))
+            raise CameraConfigError(problems)
 
     def problems(self) -> list[str]:
         """Every invalid field, each message naming `source.<field>`, the value and what is allowed."""
-        problems = []
-        channel = self.channel
-        if isinstance(channel, bool) or not isinstance(channel, int | str) or channel == "" or (
-                isinstance(channel, int) and channel < 0):
-            problems.append(f"source.channel={channel!r} is invalid for source type {self.type!r}: give an "
-                            "index >= 0 or the device's channel name")
+        problems = self.channel_problems(self.channel)
         if (msg := number_problem("source.sample_rate", self.sample_rate, 0, self.max_rate, low_open=True,
                                   unit="S/s")) is not None:
             problems.append(msg + f" (source type {self.type!r})")
         return problems
+
+    def channel_problems(self, channel: Any, label: str = "source.channel") -> list[str]:
+        """What is wrong with `channel` as a channel of this source (empty: nothing), each message naming
+        `label` (the camera's `channels` list names its element, e.g. channels[1])."""
+        if isinstance(channel, bool) or not isinstance(channel, int | str) or channel == "" or (
+                isinstance(channel, int) and channel < 0):
+            return [f"{label}={channel!r} is invalid for source type {self.type!r}: give an index >= 0 or the "
+                    "device's channel name"]
+        return []
 
     @abstractmethod
     def spec(self) -> SourceSpec:

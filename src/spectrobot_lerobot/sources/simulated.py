@@ -57,11 +57,11 @@ def noise_floor(seed: int, channel: int, start: int, n: int, sample_rate: float,
     return std * whole[off:off + n]
 
 
-def channel_number(channel: str | int) -> int:
+def channel_number(channel: str | int, label: str = "source.channel") -> int:
     """0..7, or 'ch0'..'ch7'."""
     if (index := channel_index(channel, N_CHANNELS, ("ch",))) is not None:
         return index
-    raise SourceConfigError(f"source.channel={channel!r} is invalid for source type 'simulated': allowed "
+    raise SourceConfigError(f"{label}={channel!r} is invalid for source type 'simulated': allowed "
                             f"0..{N_CHANNELS - 1} or 'ch0'..'ch{N_CHANNELS - 1}'")
 
 
@@ -76,12 +76,16 @@ class SimulatedSourceConfig(SourceConfig):
     backend = "spectrobot_lerobot.sources.simulated:SimulatedSource"
     max_rate = MAX_RATE
 
-    def problems(self) -> list[str]:
-        problems = super().problems()
+    def channel_problems(self, channel: Any, label: str = "source.channel") -> list[str]:
+        problems = super().channel_problems(channel, label)
         try:
-            channel_number(self.channel)
+            channel_number(channel, label)
         except SourceConfigError as exc:
             problems.append(str(exc))
+        return problems
+
+    def problems(self) -> list[str]:
+        problems = super().problems()
         for msg in (number_problem("source.seed", self.seed, 0, integer=True),
                     bool_problem("source.paced", self.paced)):
             if msg is not None:

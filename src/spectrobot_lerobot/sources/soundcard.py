@@ -68,11 +68,11 @@ QUEUE_SECONDS = 2.0  # hand-over queue between PortAudio's thread and ours; beyo
 CLOCK_WINDOW = 64  # callbacks whose ADC-time offsets estimate the stream clock (median: jitter-proof)
 
 
-def parse_channel(channel: str | int) -> int:
+def parse_channel(channel: str | int, label: str = "source.channel") -> int:
     """0, 1, ... or 'ch0', 'in0' (any case)."""
     if (index := channel_index(channel, MAX_CHANNELS, ("ch", "in"))) is not None:
         return index
-    raise SourceConfigError(f"source.channel={channel!r} is invalid for source type 'soundcard': give the input "
+    raise SourceConfigError(f"{label}={channel!r} is invalid for source type 'soundcard': give the input "
                             f"channel as 0..{MAX_CHANNELS - 1} (also 'ch0' or 'in0'), 0 is the first (left) input")
 
 
@@ -96,6 +96,14 @@ class SoundcardSourceConfig(SourceConfig):
                      "PortAudio sees)")
     address_field = "device"
 
+    def channel_problems(self, channel: Any, label: str = "source.channel") -> list[str]:
+        problems = super().channel_problems(channel, label)
+        try:
+            parse_channel(channel, label)
+        except SourceConfigError as exc:
+            problems.append(str(exc))
+        return problems
+
     def problems(self) -> list[str]:
         problems = super().problems()
         device = self.device
@@ -104,11 +112,7 @@ class SoundcardSourceConfig(SourceConfig):
             problems.append(f"source.device={device!r} is invalid for source type 'soundcard': give the input "
                             "device's index, its name or a unique part of it, or 'default' (`spectrobot-find` "
                             "lists them)")
-        channel = None
-        try:
-            channel = parse_channel(self.channel)
-        except SourceConfigError as exc:
-            problems.append(str(exc))
+        channel = channel_index(self.channel, MAX_CHANNELS, ("ch", "in"))  # refused (if None) by super()
         if self.channels is not None:
             if (msg := number_problem("source.channels", self.channels, 1, MAX_CHANNELS, integer=True)) is not None:
                 problems.append(msg + " (source type 'soundcard'; or leave it unset: all inputs, at most "

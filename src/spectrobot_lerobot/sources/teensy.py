@@ -41,6 +41,7 @@ from ..errors import (
     SourceConfigError,
     SourceConnectionError,
     SourceLostError,
+    SourceSdkMissingError,
 )
 from . import teensy_protocol as tp
 from .base import (
@@ -72,11 +73,11 @@ def _serial_module() -> Any:
     return import_sdk("serial", "teensy", "pyserial", INSTALL_HINT)
 
 
-def parse_channel(channel: str | int) -> int:
+def parse_channel(channel: str | int, label: str = "source.channel") -> int:
     """0..7, or '3', 'ch3', 'AIN3' (any case)."""
     if (index := channel_index(channel, tp.ADC_CHANNELS, ("ain", "ch"))) is not None:
         return index
-    raise SourceConfigError(f"source.channel={channel!r} is invalid for source type 'teensy': the ADS8688 has "
+    raise SourceConfigError(f"{label}={channel!r} is invalid for source type 'teensy': the ADS8688 has "
                             f"channels 0..{tp.ADC_CHANNELS - 1} (also 'ch0'..'ch7' or 'AIN0'..'AIN7')")
 
 
@@ -110,15 +111,19 @@ class TeensySourceConfig(SourceConfig):
     chain = "teensy"
     max_rate = MAX_AGGREGATE_RATE
 
+    def channel_problems(self, channel: Any, label: str = "source.channel") -> list[str]:
+        problems = super().channel_problems(channel, label)
+        try:
+            parse_channel(channel, label)
+        except SourceConfigError as exc:
+            problems.append(str(exc))
+        return problems
+
     def problems(self) -> list[str]:
         problems = super().problems()
         if text_problem("source.port", self.port, "") is not None:
             problems.append(f"source.port={self.port!r} is invalid for source type 'teensy': give the Teensy's "
                             "serial port, e.g. port: /dev/ttyACM0 (`spectrobot-find` lists them)")
-        try:
-            parse_channel(self.channel)
-        except SourceConfigError as exc:
-            problems.append(str(exc))
         if (msg := range_problem(self.range, self.unipolar)) is not None:
             problems.append(msg)
         return problems
@@ -169,8 +174,10 @@ class _Link:
         self._closing = threading.Lock()  # wake() from another thread never writes to a reused fd number
 
     def close(self) -> None:
-        with contextlib.suppress(Exception):  # closing a vanished port may fail; it is closed either way
+        try:
             self.serial.close()
+        except Exception as exc:  # closing a vanished port may fail; it is closed either way
+            log.debug("teensy: closing %s: %s: %s", self.serial.port, type(exc).__name__, exc)
         with self._closing:
             for fd in (self._wake_r, self._wake_w):
                 with contextlib.suppress(OSError):
@@ -553,6 +560,8 @@ class TeensySource(Source):
         """The HELLO reply of the device on `port`, or None if nothing there speaks this protocol."""
         try:
             link = _Link(port)
+        except SourceSdkMissingError:
+            raise  # no pyserial: not "nothing there"
         except SourceConnectionError:
             return None
         try:
@@ -574,10 +583,9 @@ class TeensySource(Source):
         """PJRC (Teensy) USB serial ports plus those in $SPECTROBOT_TEENSY_PORTS. Other ports are never
         written to: a motor bus would not like our HELLO."""
         ports = [p for p in os.environ.get(PORTS_ENV, "").split(",") if p.strip()]
-        try:
-            from serial.tools import list_ports
-        except ImportError:
-            return ports
+        _serial_module()  # no pyserial: SourceSdkMissingError with the install line, as on every backend
+        from serial.tools import list_ports
+
         ports += [p.device for p in list_ports.comports() if p.vid == PJRC_USB_VID and p.device not in ports]
         return ports
 
