@@ -143,8 +143,9 @@ class World:
     # ---- episodes -------------------------------------------------------------------------------
     def content_of(self, index: int) -> str:
         """Contents cycle through all four classes in a seeded order, every four episodes."""
-        block = np.random.default_rng([self.seed, index // 4, 11]).permutation(len(CLASSES))
-        return CLASSES[int(block[index % 4])]
+        n = len(CLASSES)
+        block = np.random.default_rng([self.seed, index // n, 11]).permutation(n)
+        return CLASSES[int(block[index % n])]
 
     def begin_episode(self, index: int | None = None) -> Episode:
         """A new box at a randomised pose on the table (`box_spread` of the area); the arm stays where it is."""
