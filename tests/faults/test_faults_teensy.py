@@ -29,7 +29,7 @@ import pytest
 import serial
 
 from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig
-from spectrobot_lerobot.errors import SourceConfigError, SourceConnectionError, SourceLostError
+from spectrobot_lerobot.errors import CameraConfigError, SourceConfigError, SourceConnectionError, SourceLostError
 from spectrobot_lerobot.sources import (
     SimulatedSourceConfig,
     Subscription,
@@ -159,13 +159,13 @@ CONNECT_ROWS = [
                r"SpectrobotCamera\(teensy .*ttyFAKE0, channel 0\): the device delivers 333.333 S/s on 'AIN0' but "
                r"sample_rate=300 was configured \(tolerance 0.1%\); set source.sample_rate: 333.333", (0.0, 0.5),
                source={"sample_rate": 300.0}),
-    ConnectRow("config invalid: range", None, ValueError,
+    ConnectRow("config invalid: range", None, CameraConfigError,
                r"Invalid spectrobot camera config: source.range=3.0 \(unipolar=False\) is invalid for source type "
                r"'teensy': the ADS8688 allows \+-10.24, \+-5.12, \+-2.56 V bipolar", (0.0, 0.1), source={"range": 3.0}),
-    ConnectRow("config invalid: channel", None, ValueError,
+    ConnectRow("config invalid: channel", None, CameraConfigError,
                r"source.channel=8 is invalid for source type 'teensy': the ADS8688 has channels 0..7", (0.0, 0.1),
                source={"channel": 8}),
-    ConnectRow("config invalid: port", None, ValueError, r"source.port='' is invalid for source type 'teensy'",
+    ConnectRow("config invalid: port", None, CameraConfigError, r"source.port='' is invalid for source type 'teensy'",
                (0.0, 0.1), source={"port": ""}),
 ]
 

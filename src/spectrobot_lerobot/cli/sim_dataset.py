@@ -15,6 +15,8 @@ levels by up to 95.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import logging
 import multiprocessing
 import os
@@ -218,7 +220,16 @@ def _merge(cfg: SimDatasetConfig, roots: list[Path]) -> None:
     from lerobot.datasets.dataset_tools import merge_datasets
 
     shares = [LeRobotDataset(cfg.repo_id, root=root) for root in roots]
-    merge_datasets(shares, output_repo_id=cfg.repo_id, output_dir=cfg.root)
+    # its tqdm bars take no switch: off a terminal (or with progress=false) they go to a buffer, shown only
+    # if the merge fails (logging keeps its own stream)
+    quiet = not (cfg.progress and sys.stderr.isatty())
+    bars = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(bars) if quiet else contextlib.nullcontext():
+            merge_datasets(shares, output_repo_id=cfg.repo_id, output_dir=cfg.root)
+    except BaseException:
+        sys.stderr.write(bars.getvalue())
+        raise
 
 
 def main(argv: list[str] | None = None) -> None:
