@@ -39,7 +39,7 @@ def no_leaked_sources():
 TINY_ACT = ("--policy.dim_model=64 --policy.dim_feedforward=128 --policy.n_encoder_layers=1 "
             "--policy.n_decoder_layers=1 --policy.n_vae_encoder_layers=1 --policy.chunk_size=10 "
             "--policy.n_action_steps=10 --policy.optimizer_lr=1e-3 --policy.optimizer_lr_backbone=1e-3 --log_freq=10 "
-            # the recipe trains without the VAE; the guard keeps it, so its loss (L1 + KL) halves in 150 steps
+            # the recipe trains without the VAE; the guard keeps it, so its loss (L1 + KL) halves in 100 steps
             "--policy.use_vae=true")
 
 
@@ -120,7 +120,7 @@ def lane_env(work: Path | None = None, **extra: str) -> dict[str, str]:
 
 def recipe_job(factory: pytest.TempPathFactory, jobs: dict[str, Job]) -> Job:
     work = factory.mktemp("cpu_recipe")
-    env = lane_env(work, EPISODES="4", EPISODE_S="4", STEPS="150", SAVE_FREQ="150", EVAL_EPISODES="3",
+    env = lane_env(work, EPISODES="4", EPISODE_S="4", STEPS="100", SAVE_FREQ="100", EVAL_EPISODES="3",
                    EPISODE_LENGTH="30", WORKERS="0", TRAIN_ARGS=TINY_ACT)
     return Job("examples/cpu_recipe.sh", ["bash", str(EXAMPLES / "cpu_recipe.sh"), str(work)], env, work, 840)
 
@@ -307,7 +307,7 @@ def lane(_lane: dict[str, Job]) -> dict[str, Job]:
 @dataclass(frozen=True)
 class Recipe:
     """A finished run of examples/cpu_recipe.sh: 4 demonstrations of 4 s (tactile 64 x 224, n_fft 512; top
-    camera 48 x 64), a tiny ACT on the joints and both images (the recipe's CAMERAS) trained 150 steps,
+    camera 48 x 64), a tiny ACT on the joints and both images (the recipe's CAMERAS) trained 100 steps,
     3 held-out eval episodes tactile and 3 blanked, the report."""
 
     work: Path

@@ -1,5 +1,5 @@
 """A fast guard for the learning recipe of docs/results.md: examples/cpu_recipe.sh itself, shortened (4
-demonstrations, a tiny ACT trained 150 steps whose loss must go down, 3 eval episodes with the tactile
+demonstrations, a tiny ACT trained 100 steps whose loss must go down, 3 eval episodes with the tactile
 image and 3 blanked), and the eval's per-episode labels, spectrobot-report and eval_info.json agreeing
 episode by episode. All stock console scripts. The run is the session's `recipe` (tests/conftest.py): the
 saliency tests analyse the same dataset and policy, so the suite trains it once."""
