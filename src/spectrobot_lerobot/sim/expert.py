@@ -8,8 +8,7 @@ positions can learn it: only the durations before the lift, the grasp point and 
 per episode; from the lift on, the timeline is fixed (lift, then at once a shake of one frequency and
 cycle count, a still hold of fixed length, and a carry that goes straight to its bin in a fixed time).
 Two things make "where am I in it" readable from one frame:
-- the wrist rolls steadily from the lift's start to the carry's end: a clock in the joint positions (kept
-  after it: the arm rests rolled, so an episode's end does not look like its start);
+- the wrist rolls steadily from the lift's start to the carry's end: a clock in the joint positions;
 - the shake is a circle in the arm's vertical plane (up-down and in-out a quarter cycle apart), so the
   shake's phase is where the tip is on the circle; a purely vertical shake looks the same going up and
   coming down.
@@ -43,10 +42,8 @@ SHAKE_RAMP_S = 0.35  # smooth (C2) ramp of the shake amplitude at both ends
 #: vertical stroke into an ellipse whose angle is the shake's phase. Only vertical motion rattles.
 SHAKE_RADIAL = 0.5
 #: The wrist roll's clock: 0 deg before the lift, rising at a constant rate to ROLL_DEG when the carry
-#: ends (so a replan in mid-carry knows how far the carry is, and its pan which bin it heads for), then kept:
-#: the arm comes home rolled, its rest pose. So the joints tell an episode's start (roll 0: reach) from its
-#: end (ROLL_DEG: stay); with both at one pose, the idle end outnumbers the start and a positions-only
-#: policy at home plans stillness (docs/results.md, stop 23).
+#: ends (so a replan in mid-carry knows how far the carry is, and its pan which bin it heads for), kept
+#: through the release, back to 0 on the way home.
 ROLL_DEG = 90.0
 #: The still hold between the end of the shake and the carry (s): longer than the short window (0.36 s at
 #: 20 kS/s, n_FFT 64) plus the contents' settling (< 0.2 s), so a short-window image no longer holds the
@@ -151,7 +148,7 @@ def expert_point(ep: Episode, now: float, seed: int) -> tuple[float, ...]:
     elapsed = now - ep.start_time
     phase = plan.phase_index(elapsed)
     if phase >= len(ends):
-        return (*points[-1], ROLL_DEG)  # done: rest at home, rolled
+        return (*points[-1], 0.0)  # done: hold at home
     t = elapsed - (ends[phase - 1] if phase else 0.0)
     duration = durations[phase]
     u = _ease(t / duration) if duration > 0 else 1.0
@@ -176,9 +173,11 @@ def expert_point(ep: Episode, now: float, seed: int) -> tuple[float, ...]:
 
 
 def _roll(plan: Plan, elapsed: float) -> float:
-    """The wrist roll's clock (deg): steady from the lift's start to the carry's end, then kept (the rest pose)."""
+    """The wrist roll's clock (deg): steady from the lift's start to the carry's end, home on the return."""
     start, stop = plan.start("lift"), plan.end("carry")
-    return ROLL_DEG * min(max((elapsed - start) / (stop - start), 0.0), 1.0)
+    if elapsed < plan.start("return"):
+        return ROLL_DEG * min(max((elapsed - start) / (stop - start), 0.0), 1.0)
+    return ROLL_DEG * (1.0 - _ease((elapsed - plan.start("return")) / plan.durations[-1]))
 
 
 def expert_action(ep: Episode | None, now: float, seed: int) -> np.ndarray:
