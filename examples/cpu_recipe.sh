@@ -24,9 +24,10 @@
 # is its clock, the shake's circle its phase), so each replan continues the motion; no VAE (its KL collapses
 # on these demonstrations). Images only as large as the decision needs: tactile 64 x 224 (rows x time
 # columns: the full 2.87 s of the reference window), top camera 48 x 64. The top camera stays although the box
-# always starts at the same pose: a policy on the joints and the tactile image alone (CAMERAS=tactile) now
-# grasps, shakes and delivers every box (the arm rests rolled after the return, so home before the reach and
-# after it differ), but sorts at chance (docs/results.md, stop 24).
+# always starts at the same pose: without it the policy never leaves home (CAMERAS=tactile: 0/40 lifted), as
+# the arm at home looks the same before the reach and after the return; only the scene tells them apart. (A
+# demonstrator that rests rolled lets a tactile-only policy do the motion, but it sorts at chance, and the
+# two-camera policy on it sorts worse: docs/results.md, stop 24.)
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/../scripts/env.sh"
 cd "$ROOT"
