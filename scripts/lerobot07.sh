@@ -21,7 +21,7 @@ print(" ".join(d["metadata"]["name"] + "==" + d["metadata"]["version"] for d in 
     [ -d "$LEROBOT07/lerobot" ] && echo "$LEROBOT07_STAMP" > "$LEROBOT07/.spectrobot-installed"
   else
     echo "spectrobot: no LeRobot 0.7 overlay: installing '$LEROBOT07_WANT' into this venv would install" \
-      "'${LEROBOT07_PLAN:-(pip gave no answer)}', not lerobot alone; the LeRobot 0.7 tests are skipped" >&2
+      "'${LEROBOT07_PLAN:-nothing, or pip failed}', not lerobot alone; the LeRobot 0.7 tests are skipped" >&2
   fi
 fi
 if [ -f "$LEROBOT07/.spectrobot-installed" ]; then export SPECTROBOT_LEROBOT07="$LEROBOT07"; else unset SPECTROBOT_LEROBOT07; fi
