@@ -122,6 +122,11 @@ def _encoder(cfg: SimDatasetConfig) -> Any:
                             preset=cfg.video.preset)
 
 
+def _bars(cfg: SimDatasetConfig) -> bool:
+    """Whether LeRobot's and the datasets library's own progress bars may show: asked for, on a terminal."""
+    return cfg.progress and sys.stderr.isatty()
+
+
 def _write_share(cfg: SimDatasetConfig, root: Path, episodes: range, position: int) -> list[dict[str, Any]]:
     """Write `episodes` (env episode numbers) as one dataset at `root`; returns their labels in order."""
     from lerobot.datasets import LeRobotDataset
@@ -129,7 +134,7 @@ def _write_share(cfg: SimDatasetConfig, root: Path, episodes: range, position: i
     from lerobot.utils.feature_utils import build_dataset_frame
 
     logging.getLogger("libav").setLevel(logging.ERROR)
-    if not (cfg.progress and sys.stderr.isatty()):  # the datasets library's "Map:" bars, one per saved episode
+    if not _bars(cfg):  # the datasets library's "Map:" bars, one per saved episode
         import datasets
 
         datasets.disable_progress_bars()
@@ -222,7 +227,7 @@ def _merge(cfg: SimDatasetConfig, roots: list[Path]) -> None:
     shares = [LeRobotDataset(cfg.repo_id, root=root) for root in roots]
     # its tqdm bars take no switch: off a terminal (or with progress=false) they go to a buffer, shown only
     # if the merge fails (logging keeps its own stream)
-    quiet = not (cfg.progress and sys.stderr.isatty())
+    quiet = not _bars(cfg)
     bars = io.StringIO()
     try:
         with contextlib.redirect_stderr(bars) if quiet else contextlib.nullcontext():

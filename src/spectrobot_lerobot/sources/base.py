@@ -92,6 +92,9 @@ class SourceConfig(draccus.ChoiceRegistry, abc.ABC):
     nothing_found: ClassVar[str] = "no device answered"
     #: the field naming the device, kept in a config snippet even at its default (None: no such field)
     address_field: ClassVar[str | None] = None
+    #: the backend's channel parser, parse(channel, label) -> index, raising SourceConfigError naming `label`
+    #: (None: any index >= 0 or name, which the device checks at connect)
+    channel_parser: ClassVar[Callable[[Any, str], int] | None] = None
 
     @property
     def type(self) -> str:
@@ -119,9 +122,16 @@ class SourceConfig(draccus.ChoiceRegistry, abc.ABC):
         `label` (the camera's `channels` list names its element, e.g. channels[1])."""
         if isinstance(channel, bool) or not isinstance(channel, int | str) or channel == "" or (
                 isinstance(channel, int) and channel < 0):
-            return [f"{label}={channel!r} is invalid for source type {self.type!r}: give an index >= 0 or the "
-                    "device's channel name"]
-        return []
+            problems = [f"{label}={channel!r} is invalid for source type {self.type!r}: give an index >= 0 or "
+                        "the device's channel name"]
+        else:
+            problems = []
+        if self.channel_parser is not None:
+            try:
+                self.channel_parser(channel, label)
+            except SourceConfigError as exc:
+                problems.append(str(exc))
+        return problems
 
     @abstractmethod
     def spec(self) -> SourceSpec:

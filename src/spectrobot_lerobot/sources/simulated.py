@@ -74,15 +74,8 @@ class SimulatedSourceConfig(SourceConfig):
     paced: bool = True  # true: real time; false: as fast as the camera takes samples (tests, benchmarks)
 
     backend = "spectrobot_lerobot.sources.simulated:SimulatedSource"
+    channel_parser = staticmethod(channel_number)
     max_rate = MAX_RATE
-
-    def channel_problems(self, channel: Any, label: str = "source.channel") -> list[str]:
-        problems = super().channel_problems(channel, label)
-        try:
-            channel_number(channel, label)
-        except SourceConfigError as exc:
-            problems.append(str(exc))
-        return problems
 
     def problems(self) -> list[str]:
         problems = super().problems()

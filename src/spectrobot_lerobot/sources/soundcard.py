@@ -89,20 +89,13 @@ class SoundcardSourceConfig(SourceConfig):
     full_scale_v: float | None = None  # input peak volts at digital full scale; set: samples in V, not FS
 
     backend = "spectrobot_lerobot.sources.soundcard:SoundcardSource"
+    channel_parser = staticmethod(parse_channel)
     chain = "soundcard"
     max_rate = MAX_RATE
     install_hint = INSTALL_HINT
     nothing_found = ("PortAudio lists no audio input (is the card plugged in? `python -m sounddevice` shows what "
                      "PortAudio sees)")
     address_field = "device"
-
-    def channel_problems(self, channel: Any, label: str = "source.channel") -> list[str]:
-        problems = super().channel_problems(channel, label)
-        try:
-            parse_channel(channel, label)
-        except SourceConfigError as exc:
-            problems.append(str(exc))
-        return problems
 
     def problems(self) -> list[str]:
         problems = super().problems()

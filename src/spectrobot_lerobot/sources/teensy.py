@@ -104,20 +104,13 @@ class TeensySourceConfig(SourceConfig):
     unipolar: bool = False  # 0..range instead of +-range
 
     backend = "spectrobot_lerobot.sources.teensy:TeensySource"
+    channel_parser = staticmethod(parse_channel)
     install_hint = INSTALL_HINT
     nothing_found = ("no serial port answered the Teensy's HELLO (plugged in, flashed with "
                      "firmware/teensy41_ads8688? name a port: SPECTROBOT_TEENSY_PORTS=/dev/ttyACM0)")
     address_field = "port"
     chain = "teensy"
     max_rate = MAX_AGGREGATE_RATE
-
-    def channel_problems(self, channel: Any, label: str = "source.channel") -> list[str]:
-        problems = super().channel_problems(channel, label)
-        try:
-            parse_channel(channel, label)
-        except SourceConfigError as exc:
-            problems.append(str(exc))
-        return problems
 
     def problems(self) -> list[str]:
         problems = super().problems()
