@@ -48,11 +48,12 @@ mkdir -p "$WORK"
 stage() { echo "spectrobot: $(date +%T) $*" >&2; }
 # experiment tracking off: LeRobot 0.6 names it wandb, 0.7 trackio (on by default there); read from the
 # installed version, as importing LeRobot's train config to look costs 5-12 s
-TRACKING_OFF="$(python -c 'from importlib.metadata import version
-print("--wandb.enable=false" if version("lerobot").startswith("0.6.") else "--trackio.enable=false")')"
+LEROBOT_VERSION="$(python -c 'from importlib.metadata import version; print(version("lerobot"))')"
+TRACKING_OFF=--trackio.enable=false
+[[ "$LEROBOT_VERSION" == 0.6.* ]] && TRACKING_OFF=--wandb.enable=false
 
 # 1. expert demonstrations, written in simulated time (the same features lerobot-record writes)
-stage "dataset: $EPISODES episodes -> $WORK/dataset"
+stage "LeRobot $LEROBOT_VERSION; dataset: $EPISODES episodes -> $WORK/dataset"
 [ -f "$WORK/dataset/meta/info.json" ] || \
   spectrobot-sim-dataset --root="$WORK/dataset" --episodes="$EPISODES" --episode_time_s="$EPISODE_S" --camera="$TACTILE" \
     --box_spread=0 --top_height="$TOP_HEIGHT" --top_width="$TOP_WIDTH" --progress=false

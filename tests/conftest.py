@@ -3,8 +3,8 @@ runs (`recipe`: examples/cpu_recipe.sh shortened, whose trained policy the learn
 saliency tests analyse; `stock_loop`: examples/sim_workflow.sh, the four stock LeRobot scripts; and the
 LANE_JOBS of test modules), each once, as processes of their own, started when the first test begins and
 run one after the other on the second core while the tests that need none of them run; the tests that
-read them run last. Side jobs (`stock_loop_lerobot07`: the same loop on LeRobot 0.7) take the first core
-once those tests are done."""
+read them run last. Side jobs (the display run and the stock loop again on LeRobot 0.7) take the first
+core once those tests are done."""
 
 from __future__ import annotations
 
@@ -24,6 +24,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("HF_HOME", tempfile.mkdtemp(prefix="spectrobot-hf-"))
 
 import pytest  # noqa: E402
+from system_parts import require_lerobot07  # noqa: E402
 
 from spectrobot_lerobot.sources.base import open_sources  # noqa: E402
 
@@ -38,8 +39,8 @@ def no_leaked_sources():
 
 TINY_ACT = ("--policy.dim_model=64 --policy.dim_feedforward=128 --policy.n_encoder_layers=1 "
             "--policy.n_decoder_layers=1 --policy.n_vae_encoder_layers=1 --policy.chunk_size=10 "
-            "--policy.n_action_steps=10 --policy.optimizer_lr=1e-3 --policy.optimizer_lr_backbone=1e-3 --log_freq=10 "
-            # the recipe trains without the VAE; the guard keeps it, so its loss (L1 + KL) halves in 100 steps
+            "--policy.n_action_steps=10 --policy.optimizer_lr=1e-3 --policy.optimizer_lr_backbone=1e-3 --log_freq=5 "
+            # the recipe trains without the VAE; the guard keeps it, so its loss (L1 + KL) halves in 50 steps
             "--policy.use_vae=true")
 
 
@@ -118,11 +119,24 @@ def lane_env(work: Path | None = None, **extra: str) -> dict[str, str]:
     return env
 
 
-def recipe_job(factory: pytest.TempPathFactory, jobs: dict[str, Job]) -> Job:
-    work = factory.mktemp("cpu_recipe")
-    env = lane_env(work, EPISODES="4", EPISODE_S="4", STEPS="100", SAVE_FREQ="100", EVAL_EPISODES="3",
-                   EPISODE_LENGTH="30", WORKERS="0", TRAIN_ARGS=TINY_ACT)
-    return Job("examples/cpu_recipe.sh", ["bash", str(EXAMPLES / "cpu_recipe.sh"), str(work)], env, work, 840)
+def on_lerobot07(argv: list[str], env: dict[str, str]) -> tuple[list[str], dict[str, str]]:
+    """A lane job's command run on LeRobot 0.7: scripts/lerobot07.sh's overlay first on its PYTHONPATH. Without
+    the overlay the command only exits non-zero (the test that reads it skips, or fails in CI, with the reason:
+    `system_parts.require_lerobot07`)."""
+    overlay = os.environ.get("SPECTROBOT_LEROBOT07")
+    if overlay is None:
+        return [sys.executable, "-c", "raise SystemExit('no LeRobot 0.7 overlay')"], env
+    return argv, {**env, "PYTHONPATH": os.pathsep.join(p for p in (overlay, env.get("PYTHONPATH")) if p)}
+
+
+def recipe_job(factory: pytest.TempPathFactory, jobs: dict[str, Job], version: str = "lerobot06") -> Job:
+    work = factory.mktemp(f"cpu_recipe_{version}")
+    env = lane_env(work, EPISODES="4", EPISODE_S="4", STEPS="50", SAVE_FREQ="50", BATCH="4",
+                   EVAL_EPISODES="3", EPISODE_LENGTH="30", WORKERS="0", TRAIN_ARGS=TINY_ACT)
+    argv = ["bash", str(EXAMPLES / "cpu_recipe.sh"), str(work)]
+    if version == "lerobot07":
+        argv, env = on_lerobot07(argv, env)
+    return Job(f"examples/cpu_recipe.sh [{version}]", argv, env, work, 840)
 
 
 def recipe_saliency_job(factory: pytest.TempPathFactory, jobs: dict[str, Job]) -> Job:
@@ -146,12 +160,8 @@ def stock_loop_job(factory: pytest.TempPathFactory, jobs: dict[str, Job], versio
     env = lane_env(work, EPISODES=str(STOCK_LOOP_EPISODES[version]), STEPS="3", BATCH="2", CHUNK="10",
                    ROLLOUT_EPISODES="1", ROLLOUT_S="2", EVAL_EPISODES="1", EVAL_STEPS="20")
     argv = ["bash", str(EXAMPLES / "sim_workflow.sh"), str(work)]
-    if version == "lerobot07":  # the same run on LeRobot 0.7: scripts/lerobot07.sh's overlay first on the path
-        overlay = os.environ.get("SPECTROBOT_LEROBOT07")
-        if overlay is None:  # the test reading it skips (or fails in CI) with the reason
-            argv = [sys.executable, "-c", "raise SystemExit('no LeRobot 0.7 overlay')"]
-        else:
-            env["PYTHONPATH"] = os.pathsep.join(p for p in (overlay, os.environ.get("PYTHONPATH")) if p)
+    if version == "lerobot07":
+        argv, env = on_lerobot07(argv, env)
     return Job(f"examples/sim_workflow.sh [{version}]", argv, env, work, 600)
 
 
@@ -160,14 +170,18 @@ def stock_loop_job(factory: pytest.TempPathFactory, jobs: dict[str, Job], versio
 # that read them run last, in the lane's order. Two kinds:
 # - a fixture of this file (a test that asks for it waits for its job): the jobs below;
 # - a test module's own: `LANE_JOBS = {name: make}` in the module, make(work) -> {"argv": [...], "env": {...}
-#   (default: lane_env(work)), "timeout": s (default 300)} with `work` a folder of the job's own, run when a
-#   selected test of the module asks for the `lane` fixture; such a test reads it as `lane[name].result()`.
-# SIDE_JOBS run on the main thread's core once it is free: in a thread of their own, started when the first
-# test that reads a lane job starts (the tests that read none are done then; from there the main thread
-# mostly waits for the lane), and read last.
+#   (default: lane_env(work)), "timeout": s (default 300), "lerobot07": True to run it on LeRobot 0.7}
+#   with `work` a folder of the job's own, run when a selected test of the module asks for the `lane`
+#   fixture; such a test reads it as `lane[name].result()`.
+# SIDE_JOBS (of either kind) run on the main thread's core once it is free: in a thread of their own,
+# started when the first test that reads a lane job starts (the tests that read none are done then; from
+# there the main thread mostly waits for the lane), and read last.
 FIXTURE_JOBS = {"recipe": recipe_job, "recipe_saliency": recipe_saliency_job, "stock_loop": stock_loop_job,
-                "stock_loop_lerobot07": partial(stock_loop_job, version="lerobot07")}
-SIDE_JOBS = ("stock_loop_lerobot07",)
+                "stock_loop_lerobot07": partial(stock_loop_job, version="lerobot07"),
+                "recipe_lerobot07": partial(recipe_job, version="lerobot07")}
+# two of the runs on LeRobot 0.7 (tests/e2e/test_display.py declares its own); the third, the recipe, ends
+# the lane, which is then as long as the side
+SIDE_JOBS = ("display_run_lerobot07", "stock_loop_lerobot07")
 
 
 def _module_jobs(items: list[pytest.Item]) -> dict[str, tuple[object, str]]:
@@ -192,9 +206,10 @@ def _fixture_jobs(item: pytest.Item) -> list[str]:
 
 
 def _lane_order(items: list[pytest.Item]) -> list[str]:
+    """The jobs the selected tests read: the modules', then the fixtures', the side jobs last."""
     needed = {name for item in items for name in _fixture_jobs(item)}
-    lane = [name for name in FIXTURE_JOBS if name in needed and name not in SIDE_JOBS]
-    return [*_module_jobs(items), *lane, *(name for name in SIDE_JOBS if name in needed)]
+    named = [*_module_jobs(items), *(name for name in FIXTURE_JOBS if name in needed)]
+    return [n for n in named if n not in SIDE_JOBS] + [n for n in named if n in SIDE_JOBS]
 
 
 def _waits_for(item: pytest.Item, order: list[str]) -> int:
@@ -243,7 +258,10 @@ def _lane(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFacto
             continue
         work = tmp_path_factory.mktemp(name.replace("/", "_"))
         spec = declared[name][0].LANE_JOBS[name](work)
-        jobs[name] = Job(name, spec["argv"], spec.get("env") or lane_env(work), work, spec.get("timeout", 300))
+        argv, env = spec["argv"], spec.get("env") or lane_env(work)
+        if spec.get("lerobot07"):
+            argv, env = on_lerobot07(argv, env)
+        jobs[name] = Job(name, argv, env, work, spec.get("timeout", 300))
     lock, stopping = threading.Lock(), threading.Event()
     main_free = _LANE.setdefault("main_free", threading.Event())  # set by the first test that reads a job
 
@@ -307,8 +325,8 @@ def lane(_lane: dict[str, Job]) -> dict[str, Job]:
 @dataclass(frozen=True)
 class Recipe:
     """A finished run of examples/cpu_recipe.sh: 4 demonstrations of 4 s (tactile 64 x 224, n_fft 512; top
-    camera 48 x 64), a tiny ACT on the joints and both images (the recipe's CAMERAS) trained 100 steps,
-    3 held-out eval episodes tactile and 3 blanked, the report."""
+    camera 48 x 64), a tiny ACT on the joints and both images (the recipe's CAMERAS) trained 50 steps
+    of batch 4, 3 held-out eval episodes tactile and 3 blanked, the report."""
 
     work: Path
     log: str  # its stdout and stderr
@@ -327,6 +345,14 @@ class Recipe:
 @pytest.fixture(scope="session")
 def recipe(lane: dict[str, Job]) -> Recipe:
     job = lane["recipe"]
+    return Recipe(job.work, job.output())
+
+
+@pytest.fixture(scope="session")
+def recipe_lerobot07(lane: dict[str, Job]) -> Recipe:
+    """The same recipe run on LeRobot 0.7.x (scripts/lerobot07.sh's overlay)."""
+    require_lerobot07()
+    job = lane["recipe_lerobot07"]
     return Recipe(job.work, job.output())
 
 
@@ -350,10 +376,7 @@ def stock_loop(lane: dict[str, Job]) -> Path:
 @pytest.fixture(scope="session")
 def stock_loop_lerobot07(lane: dict[str, Job]) -> Path:
     """The same run on LeRobot 0.7.x (scripts/lerobot07.sh's overlay), 1 recorded episode."""
-    if os.environ.get("SPECTROBOT_LEROBOT07") is None:
-        from system_parts import LEROBOT07, missing
-
-        missing("LeRobot 0.7 (SPECTROBOT_LEROBOT07, the overlay scripts/lerobot07.sh builds)", LEROBOT07)
+    require_lerobot07()
     job = lane["stock_loop_lerobot07"]
     job.output()
     return job.work

@@ -49,3 +49,9 @@ PORTAUDIO = "apt-get install --no-install-recommends libportaudio2, and pip inst
 PULSEAUDIO = "apt-get install --no-install-recommends pulseaudio pulseaudio-utils libasound2-plugins"
 DIFFUSERS = "pip install -e '.[dev]' (or pip install 'diffusers>=0.38,<0.40')"
 LEROBOT07 = "run the tests through scripts/test.sh, which builds it (scripts/lerobot07.sh says why it could not)"
+
+
+def require_lerobot07() -> None:
+    """Skip the current test (fail it with CI=true) when the session has no LeRobot 0.7 overlay."""
+    if os.environ.get("SPECTROBOT_LEROBOT07") is None:
+        missing("LeRobot 0.7 (SPECTROBOT_LEROBOT07, the overlay scripts/lerobot07.sh builds)", LEROBOT07)

@@ -2,7 +2,7 @@
 paper's four conditions; the alignment verified by reproducing the recorded frames; a mismatched sidecar
 refused, naming the episode. The recordings are made by the installed lerobot-record in the session's lane
 (tests/conftest.py); spectrobot-rerender runs in this process (its main()), and as the installed script in
-two tests."""
+one test (what that process prints on stderr)."""
 
 from __future__ import annotations
 
@@ -74,12 +74,22 @@ def rerender(recording: Path, out: str, camera: str = "{}", raw: str | Path = "r
     return run_in_process(main, *args)
 
 
+@pytest.fixture(scope="module")
+def recorded_frames(recording: Path) -> list[np.ndarray]:
+    """The recorded tactile frames of `rec`'s episode 0, as 8-bit images."""
+    from lerobot.datasets import LeRobotDataset
+
+    src = LeRobotDataset("local/rec", root=recording / "rec")
+    return [np.round(src[i]["observation.images.tactile"].numpy().transpose(1, 2, 0) * 255).astype(np.uint8)
+            for i in range(int(src.meta.episodes["dataset_to_index"][0]))]
+
+
 @pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_the_original_settings_reproduce_the_recorded_frames_exactly(recording):
     from lerobot.datasets import LeRobotDataset
 
-    result = rerender(recording, "same", installed=True)  # the installed script, as a process of its own
+    result = rerender(recording, "same")
     assert result.returncode == 0, result.stderr[-3000:]
     assert "2 episodes verified" in result.stdout and "mean grey error 0.000" in result.stdout
     a = LeRobotDataset("local/rec", root=recording / "rec")
@@ -95,7 +105,7 @@ def test_the_original_settings_reproduce_the_recorded_frames_exactly(recording):
 @pytest.mark.slow
 @pytest.mark.timeout(900)
 @pytest.mark.parametrize("name", sorted(CONDITIONS))
-def test_one_recording_gives_each_of_the_papers_conditions(recording, name):
+def test_one_recording_gives_each_of_the_papers_conditions(recording, recorded_frames, name):
     from lerobot.datasets import LeRobotDataset
 
     from spectrobot_lerobot.cli.rerender import Aligner, new_camera
@@ -112,12 +122,9 @@ def test_one_recording_gives_each_of_the_papers_conditions(recording, name):
     assert round(settings.seconds, 2) in (0.36, 2.88, 0.29, 2.30)
     # every frame is the new settings' render at the exact newest sample of the recorded frame
     aligner = Aligner(sessions, original, 0.0)
-    src = LeRobotDataset("local/rec", root=recording / "rec")
-    frames = [np.round(src[i]["observation.images.tactile"].numpy().transpose(1, 2, 0) * 255).astype(np.uint8)
-              for i in range(int(src.meta.episodes["dataset_to_index"][0]))]
-    match = aligner.match(0, frames)
+    match = aligner.match(0, recorded_frames)
     renderer = SessionRenderer(sessions[0], target)
-    for k in (0, len(frames) // 2, len(frames) - 1):
+    for k in (0, len(recorded_frames) // 2, len(recorded_frames) - 1):
         expected = renderer.image(aligner.deliveries[match.start + k].newest)
         got = np.round(out[k]["observation.images.tactile"].numpy().transpose(1, 2, 0) * 255).astype(np.uint8)
         np.testing.assert_array_equal(got, expected)

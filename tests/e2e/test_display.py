@@ -1,7 +1,8 @@
 """Live display: a stock `lerobot-record` run with `--display_data=true` sends the tactile spectrogram to a
 rerun server (a real `rerun` process, recording to a file instead of a viewer), and what arrived is the
-image the dataset holds. The run is a job of the session's lane (tests/conftest.py): this file, run as a
-script, makes it; the test reads what it left."""
+image the dataset holds, on the venv's LeRobot 0.6.1 and again on LeRobot 0.7.x (scripts/lerobot07.sh's
+overlay). Each run is a job of the session's lane (tests/conftest.py): this file, run as a script, makes
+it; the test reads what it left."""
 
 from __future__ import annotations
 
@@ -60,7 +61,11 @@ def received_tactile_images(rrd: Path) -> list[np.ndarray]:
 
 def display_run(work: Path) -> None:
     """A rerun server saving what it receives to work/display.rrd, and one stock lerobot-record episode with
-    the display on, into work/dataset; the server stopped. Exits non-zero (its stderr says why) on failure."""
+    the display on, into work/dataset; the server stopped. Prints the LeRobot version that ran it. Exits
+    non-zero (its stderr says why) on failure."""
+    from importlib.metadata import version
+
+    print(f"lerobot {version('lerobot')}")  # lerobot-record below runs in this process's environment
     port = free_port()
     viewer = subprocess.Popen([str(BIN / "rerun"), "--bind", "127.0.0.1", "--port", str(port), "--save",
                                str(work / "display.rrd")], stdout=subprocess.DEVNULL, start_new_session=True)
@@ -88,16 +93,24 @@ def display_run(work: Path) -> None:
             viewer.wait(5)
 
 
-LANE_JOBS = {"display_run": lambda work: {"argv": [sys.executable, __file__, str(work)], "timeout": 400}}
+LANE_JOBS = {  # the LeRobot 0.7 run is a side job (tests/conftest.py SIDE_JOBS)
+    f"display_run_{v}": lambda work, v=v: {"argv": [sys.executable, __file__, str(work)], "timeout": 400,
+                                           "lerobot07": v == "lerobot07"} for v in ("lerobot06", "lerobot07")}
 
 
 @pytest.mark.slow
 @pytest.mark.timeout(600)
-def test_a_record_run_with_display_on_sends_the_tactile_image_to_rerun(lane):
+@pytest.mark.parametrize("version", ["lerobot06", "lerobot07"])
+def test_a_record_run_with_display_on_sends_the_tactile_image_to_rerun(lane, version):
     from lerobot.datasets import LeRobotDataset
 
-    job = lane["display_run"]
-    job.output()  # it succeeded
+    if version == "lerobot07":
+        from system_parts import require_lerobot07
+
+        require_lerobot07()
+    job = lane[f"display_run_{version}"]
+    ran = job.output().splitlines()[0]  # it succeeded
+    assert ran.startswith({"lerobot06": "lerobot 0.6.", "lerobot07": "lerobot 0.7."}[version]), ran
     received = received_tactile_images(job.work / "display.rrd")
     dataset = LeRobotDataset("local/display", root=job.work / "dataset")
     stored = [np.round(dataset[i]["observation.images.tactile"].numpy().transpose(1, 2, 0) * 255).astype(np.int16)

@@ -1,8 +1,10 @@
 """A fast guard for the learning recipe of docs/results.md: examples/cpu_recipe.sh itself, shortened (4
-demonstrations, a tiny ACT trained 100 steps whose loss must go down, 3 eval episodes with the tactile
+demonstrations, a tiny ACT trained 50 steps of batch 4 whose loss must go down, 3 eval episodes with the tactile
 image and 3 blanked), and the eval's per-episode labels, spectrobot-report and eval_info.json agreeing
-episode by episode. All stock console scripts. The run is the session's `recipe` (tests/conftest.py): the
-saliency tests analyse the same dataset and policy, so the suite trains it once."""
+episode by episode. All stock console scripts, on the venv's LeRobot 0.6.1 and again on LeRobot 0.7.x
+(scripts/lerobot07.sh's overlay). The runs are the session's `recipe` and `recipe_lerobot07`
+(tests/conftest.py): the saliency tests analyse the first one's dataset and policy, so the suite trains it
+once per version."""
 
 from __future__ import annotations
 
@@ -15,9 +17,20 @@ from spectrobot_lerobot.cli.report import build_report, eval_info_successes
 from spectrobot_lerobot.episodes import read_episodes
 
 
+@pytest.fixture(scope="module", params=["recipe", "recipe_lerobot07"], ids=["lerobot06", "lerobot07"])
+def recipe_run(request: pytest.FixtureRequest):
+    """A finished recipe run, and the LeRobot version its stage line says ran it."""
+    recipe = request.getfixturevalue(request.param)
+    version = re.search(r"spectrobot: \S+ LeRobot (\S+);", recipe.log)
+    assert version, recipe.log[:2000]
+    assert version[1].startswith("0.7." if request.param.endswith("lerobot07") else "0.6."), version[1]
+    return recipe
+
+
 @pytest.mark.slow
 @pytest.mark.timeout(900)
-def test_the_recipe_learns_and_eval_labels_report_and_eval_info_agree(recipe):
+def test_the_recipe_learns_and_eval_labels_report_and_eval_info_agree(recipe_run):
+    recipe = recipe_run
     tmp_path = recipe.work
     losses = [float(x) for x in re.findall(r"\bloss:([0-9.]+)", recipe.log)]
     assert len(losses) >= 10, losses
