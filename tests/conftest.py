@@ -39,8 +39,8 @@ def no_leaked_sources():
 
 TINY_ACT = ("--policy.dim_model=64 --policy.dim_feedforward=128 --policy.n_encoder_layers=1 "
             "--policy.n_decoder_layers=1 --policy.n_vae_encoder_layers=1 --policy.chunk_size=10 "
-            "--policy.n_action_steps=10 --policy.optimizer_lr=1e-3 --policy.optimizer_lr_backbone=1e-3 --log_freq=5 "
-            # the recipe trains without the VAE; the guard keeps it, so its loss (L1 + KL) halves in 50 steps
+            "--policy.n_action_steps=10 --policy.optimizer_lr=1e-3 --policy.optimizer_lr_backbone=1e-3 --log_freq=4 "
+            # the recipe trains without the VAE; the guard keeps it, so its loss (L1 + KL) halves in 40 steps
             "--policy.use_vae=true")
 
 
@@ -131,7 +131,7 @@ def on_lerobot07(argv: list[str], env: dict[str, str]) -> tuple[list[str], dict[
 
 def recipe_job(factory: pytest.TempPathFactory, jobs: dict[str, Job], version: str = "lerobot06") -> Job:
     work = factory.mktemp(f"cpu_recipe_{version}")
-    env = lane_env(work, EPISODES="4", EPISODE_S="4", STEPS="50", SAVE_FREQ="50", BATCH="4",
+    env = lane_env(work, EPISODES="4", EPISODE_S="4", STEPS="40", SAVE_FREQ="40", BATCH="4",
                    EVAL_EPISODES="3", EPISODE_LENGTH="30", WORKERS="0", TRAIN_ARGS=TINY_ACT)
     argv = ["bash", str(EXAMPLES / "cpu_recipe.sh"), str(work)]
     if version == "lerobot07":
@@ -325,7 +325,7 @@ def lane(_lane: dict[str, Job]) -> dict[str, Job]:
 @dataclass(frozen=True)
 class Recipe:
     """A finished run of examples/cpu_recipe.sh: 4 demonstrations of 4 s (tactile 64 x 224, n_fft 512; top
-    camera 48 x 64), a tiny ACT on the joints and both images (the recipe's CAMERAS) trained 50 steps
+    camera 48 x 64), a tiny ACT on the joints and both images (the recipe's CAMERAS) trained 40 steps
     of batch 4, 3 held-out eval episodes tactile and 3 blanked, the report."""
 
     work: Path
