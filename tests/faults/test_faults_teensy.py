@@ -331,7 +331,7 @@ STREAM_ROWS = [
               counters={"crc_errors": 0, "dropped_frames": 1, "rejected_frames": 1, "stale_frames": 0}),
     StreamRow("forged header: counter +1000", ("--forge-counter", "37"), missing=frames(37), lost=SPF,
               counters={"crc_errors": 0, "dropped_frames": 1, "rejected_frames": 1}),
-    StreamRow("host stalled: the device's ring overflows", ("--stall-at", "38", "--stall-ms", "300"),
+    StreamRow("host stalled: the device's ring overflows", ("--stall-at", "38", "--stall-ms", "800"),
               lost=lambda d: d["dropped_scans"], until=12_000,
               counters={"device_overflows": 1, "crc_errors": 0, "dropped_frames": 0, "rejected_frames": 0}),
     StreamRow("frames lost just before a STOP", ("--mute-after", "100"), restart_after_mute,

@@ -22,7 +22,7 @@ from spectrobot_lerobot.sources import teensy_protocol as tp
 FIRMWARE = Path(__file__).resolve().parents[2] / "firmware" / "teensy41_ads8688"
 C_SOURCES = [FIRMWARE / "spectrobot_frame.c"]
 C_FLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror"]
-TEST_RING_SLOTS = 16  # a small device ring, so that a short stall overflows it
+TEST_RING_SLOTS = 16  # the library's ring in the portable-C tests: a few scans fill it
 
 
 def compiler() -> str | None:
@@ -33,8 +33,11 @@ def _flags(ring_slots: int | None) -> list[str]:
     return [*C_FLAGS, *([f"-DSB_RING_SLOTS={ring_slots}"] if ring_slots is not None else [])]
 
 
-def build_fake_device(out: Path, cc: str, ring_slots: int | None = TEST_RING_SLOTS) -> Path:
-    """The fake device, warning-free; `ring_slots` None keeps the firmware's own ring (the benchmarks)."""
+def build_fake_device(out: Path, cc: str, ring_slots: int | None = None) -> Path:
+    """The fake device, warning-free; `ring_slots` None keeps the firmware's own ring (256 frames: 0.5 s at
+    20 kS/s), as a real Teensy has. A ring of 16 frames (32 ms) overflowed whenever a busy 2-core test host
+    left the reader without the CPU that long (a genuine overflow, counted on both sides, failing the
+    tests that expect a stream without loss)."""
     fake = out / "fake_device"
     subprocess.run([cc, *_flags(ring_slots), "-o", str(fake), str(FIRMWARE / "host" / "fake_device.c"),
                     *map(str, C_SOURCES)], check=True)
@@ -42,7 +45,8 @@ def build_fake_device(out: Path, cc: str, ring_slots: int | None = TEST_RING_SLO
 
 
 def build(out: Path, cc: str) -> dict[str, Path]:
-    """The fake device and a shared library of spectrobot_frame.c, both warning-free, with the test ring."""
+    """The fake device (the firmware's ring) and a shared library of spectrobot_frame.c (the test ring), both
+    warning-free."""
     lib = out / "libspectrobot_frame.so"
     subprocess.run([cc, *_flags(TEST_RING_SLOTS), "-shared", "-fPIC", "-o", str(lib), *map(str, C_SOURCES)],
                    check=True)
