@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from cli.conftest import run_in_process
-from conftest import STOCK_LOOP_EPISODES
 
 from spectrobot_lerobot.episodes import read_episodes
 
@@ -41,7 +40,8 @@ def run(request: pytest.FixtureRequest) -> Run:
     lerobot = subprocess.run([sys.executable, "-c", "import importlib.metadata as m; print(m.version('lerobot'))"],
                              env=env, capture_output=True, text=True, check=True).stdout.strip()
     assert lerobot.startswith({"lerobot06": "0.6.", "lerobot07": "0.7."}[version]), lerobot
-    return Run(work, lerobot, STOCK_LOOP_EPISODES[version])
+    episodes = int(request.getfixturevalue("lane")[request.param].env["EPISODES"])  # as the job was told
+    return Run(work, lerobot, episodes)
 
 
 @pytest.fixture(scope="module")
