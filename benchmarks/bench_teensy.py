@@ -59,7 +59,7 @@ def build_fake(out: Path) -> Path:
     cc = compiler()
     if cc is None:
         sys.exit("no C compiler (cc) to build the fake device")
-    return build_fake_device(out, cc, ring_slots=None)
+    return build_fake_device(out, cc)
 
 
 def plug(binary: Path, port: Path) -> tuple[subprocess.Popen, int]:

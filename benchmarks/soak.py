@@ -117,7 +117,7 @@ def build_fake_device(out: Path) -> Path:
     cc = compiler()
     if cc is None:
         raise SystemExit("no C compiler (cc) to build the fake Teensy")
-    return build(out, cc, ring_slots=None)
+    return build(out, cc)
 
 
 @dataclass

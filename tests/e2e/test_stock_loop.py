@@ -6,7 +6,6 @@ examples/sim_workflow.sh runs lerobot-record -> lerobot-train (ACT) -> lerobot-r
 from __future__ import annotations
 
 import json
-import os
 import runpy
 import subprocess
 import sys
@@ -36,12 +35,11 @@ class Run:
 def run(request: pytest.FixtureRequest) -> Run:
     work = request.getfixturevalue(request.param)
     version = "lerobot07" if request.param.endswith("lerobot07") else "lerobot06"
-    env = {**os.environ, "PYTHONPATH": os.environ.get("SPECTROBOT_LEROBOT07", "")} if version == "lerobot07" else None
+    job = request.getfixturevalue("lane")[request.param]  # its environment is the one the scripts ran in
     lerobot = subprocess.run([sys.executable, "-c", "import importlib.metadata as m; print(m.version('lerobot'))"],
-                             env=env, capture_output=True, text=True, check=True).stdout.strip()
+                             env=job.env, capture_output=True, text=True, check=True).stdout.strip()
     assert lerobot.startswith({"lerobot06": "0.6.", "lerobot07": "0.7."}[version]), lerobot
-    episodes = int(request.getfixturevalue("lane")[request.param].env["EPISODES"])  # as the job was told
-    return Run(work, lerobot, episodes)
+    return Run(work, lerobot, int(job.env["EPISODES"]))
 
 
 @pytest.fixture(scope="module")
