@@ -18,8 +18,10 @@
 # episodes 0..EPISODES-1.
 # The box always starts at the same pose (--box_spread=0): the claim under test is the tactile -> bin
 # decision, not visual grasping, and a CPU budget does not buy both.
-# The policy: ACT with a 20-action chunk (0.67 s), replanned every 10 steps (0.33 s): with LeRobot's default
-# 100, ACT does not learn the shake in this budget (benchmarks/bench_chunk_length.py).
+# The policy: ACT with a 20-action chunk (0.67 s), each chunk played whole (n_action_steps 20: a replan
+# every 0.67 s): with LeRobot's default 100, ACT does not learn the shake in this budget
+# (benchmarks/bench_chunk_length.py); replanning every 10 steps sorted 34/80 held-out boxes where playing
+# the chunk whole sorts 50/80, the same trained weights (docs/results.md, stop 26).
 # One frame of joint positions tells where the arm is in the demonstrator's fixed timeline (the wrist roll
 # is its clock, the shake's circle its phase), so each replan continues the motion; no VAE (its KL collapses
 # on these demonstrations). Images only as large as the decision needs: tactile 64 x 224 (rows x time
@@ -75,7 +77,7 @@ PY
 )"
 ACT=(--policy.type=act --policy.input_features="$FEATURES" --policy.device=cpu --policy.pretrained_backbone_weights=null --policy.push_to_hub=false
      --policy.dim_model=256 --policy.dim_feedforward=1024 --policy.n_encoder_layers=2 --policy.use_vae=false
-     --policy.chunk_size=20 --policy.n_action_steps=10
+     --policy.chunk_size=20 --policy.n_action_steps=20
      --policy.optimizer_lr=1e-4 --policy.optimizer_lr_backbone=1e-4)
 stage "train: $STEPS steps -> $WORK/train"
 if [ "$RESUME" = true ]; then

@@ -3,8 +3,8 @@ runs (`recipe`: examples/cpu_recipe.sh shortened, whose trained policy the learn
 saliency tests analyse; `stock_loop`: examples/sim_workflow.sh, the four stock LeRobot scripts; and the
 LANE_JOBS of test modules), each once, as processes of their own, started when the first test begins and
 run one after the other on the second core while the tests that need none of them run; the tests that
-read them run last. Side jobs (the display run and the stock loop again on LeRobot 0.7) take the first
-core once those tests are done."""
+read them run last. Side jobs (the recipe's runs, which wait for nothing in real time) run beside them at the
+lowest CPU priority, on what the tests and the lane leave idle."""
 
 from __future__ import annotations
 
@@ -58,6 +58,7 @@ class Job:
     env: dict[str, str]
     work: Path  # a folder of its own (the command may write there)
     timeout: float  # seconds it may run; then its group is killed
+    nice: int = 0  # its CPU priority (nice(1)): 19 runs it only on what the other processes leave idle
     process: subprocess.Popen | None = None
     returncode: int | None = None
     done: threading.Event = field(default_factory=threading.Event)
@@ -73,7 +74,8 @@ class Job:
 
     def start(self) -> None:
         with self.stdout_path.open("w") as out, self.stderr_path.open("w") as err:
-            self.process = subprocess.Popen(self.argv, env=self.env, stdout=out, stderr=err,
+            argv = ["nice", "-n", str(self.nice), *self.argv] if self.nice else self.argv
+            self.process = subprocess.Popen(argv, env=self.env, stdout=out, stderr=err,
                                             stdin=subprocess.DEVNULL, start_new_session=True)
 
     def wait(self) -> None:
@@ -173,15 +175,17 @@ def stock_loop_job(factory: pytest.TempPathFactory, jobs: dict[str, Job], versio
 #   (default: lane_env(work)), "timeout": s (default 300), "lerobot07": True to run it on LeRobot 0.7}
 #   with `work` a folder of the job's own, run when a selected test of the module asks for the `lane`
 #   fixture; such a test reads it as `lane[name].result()`.
-# SIDE_JOBS (of either kind) run on the main thread's core once it is free: in a thread of their own,
-# started when the first test that reads a lane job starts (the tests that read none are done then; from
-# there the main thread mostly waits for the lane), and read last.
+# SIDE_JOBS (of either kind) run in a thread of their own from the start, one after the other, at nice 19:
+# the tests that read none of the jobs leave a core idle about a third of the time (they wait for servers,
+# sound, pseudo-terminals; measured: 1.55 of 2 cores busy), and that is the time the side takes. Only jobs
+# that wait for nothing in real time belong there (a starved lerobot-record would miss its frames); they are
+# read last.
 FIXTURE_JOBS = {"recipe": recipe_job, "recipe_saliency": recipe_saliency_job, "stock_loop": stock_loop_job,
                 "stock_loop_lerobot07": partial(stock_loop_job, version="lerobot07"),
                 "recipe_lerobot07": partial(recipe_job, version="lerobot07")}
-# two of the runs on LeRobot 0.7 (tests/e2e/test_display.py declares its own); the third, the recipe, ends
-# the lane, which is then as long as the side
-SIDE_JOBS = ("display_run_lerobot07", "stock_loop_lerobot07")
+# the recipe's runs (their recordings are spectrobot-sim-dataset's, their rollouts lerobot-eval's) and two
+# modules' simulations; the jobs that record in real time (lerobot-record, the live display) stay in the lane
+SIDE_JOBS = ("probe_runs", "control_rate_counts", "recipe", "recipe_saliency", "recipe_lerobot07")
 
 
 def _module_jobs(items: list[pytest.Item]) -> dict[str, tuple[object, str]]:
@@ -235,10 +239,7 @@ def pytest_collection_finish(session: pytest.Session) -> None:
 
 
 def pytest_runtest_logstart(nodeid: str) -> None:
-    group = _LANE.get("groups", {}).get(nodeid)
-    _LANE.setdefault("first", {}).setdefault(group, time.monotonic())
-    if group != "(none)":
-        _LANE.setdefault("main_free", threading.Event()).set()  # the side jobs may start
+    _LANE.setdefault("first", {}).setdefault(_LANE.get("groups", {}).get(nodeid), time.monotonic())
 
 
 def pytest_runtest_logfinish(nodeid: str) -> None:
@@ -262,14 +263,13 @@ def _lane(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFacto
         if spec.get("lerobot07"):
             argv, env = on_lerobot07(argv, env)
         jobs[name] = Job(name, argv, env, work, spec.get("timeout", 300))
+    for name in SIDE_JOBS:
+        if name in jobs:  # twice the time: a side job waits whenever both cores are taken
+            jobs[name].nice, jobs[name].timeout = 19, 2 * jobs[name].timeout
     lock, stopping = threading.Lock(), threading.Event()
-    main_free = _LANE.setdefault("main_free", threading.Event())  # set by the first test that reads a job
 
-    def run_all(names: list[str], after: threading.Event | None) -> None:
+    def run_all(names: list[str]) -> None:
         try:
-            if after is not None:
-                while not (after.wait(1) or stopping.is_set()):
-                    pass
             for name in names:
                 job = jobs[name]
                 with lock:  # no job starts once the session stops the lane
@@ -285,9 +285,9 @@ def _lane(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFacto
                 jobs[name].done.set()  # one that never started (or could not) has returncode None
 
     side = [name for name in jobs if name in SIDE_JOBS]
-    threads = [threading.Thread(target=run_all, args=([n for n in jobs if n not in side], None), name="pytest-lane",
+    threads = [threading.Thread(target=run_all, args=([n for n in jobs if n not in side],), name="pytest-lane",
                                 daemon=True),
-               threading.Thread(target=run_all, args=(side, main_free), name="pytest-lane-side", daemon=True)]
+               threading.Thread(target=run_all, args=(side,), name="pytest-lane-side", daemon=True)]
     _LANE.update(jobs=jobs, start=time.monotonic())
     for thread in threads:
         thread.start()

@@ -93,7 +93,7 @@ def display_run(work: Path) -> None:
             viewer.wait(5)
 
 
-LANE_JOBS = {  # the LeRobot 0.7 run is a side job (tests/conftest.py SIDE_JOBS)
+LANE_JOBS = {  # both in the lane: they record in real time (tests/conftest.py SIDE_JOBS)
     f"display_run_{v}": lambda work, v=v: {"argv": [sys.executable, __file__, str(work)], "timeout": 400,
                                            "lerobot07": v == "lerobot07"} for v in ("lerobot06", "lerobot07")}
 
