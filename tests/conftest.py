@@ -3,8 +3,9 @@ runs (`recipe`: examples/cpu_recipe.sh shortened, whose trained policy the learn
 saliency tests analyse; `stock_loop`: examples/sim_workflow.sh, the four stock LeRobot scripts; and the
 LANE_JOBS of test modules), each once, as processes of their own, started when the first test begins and
 run one after the other on the second core while the tests that need none of them run; the tests that
-read them run last. Side jobs (the recipe's runs, which wait for nothing in real time) run beside them at the
-lowest CPU priority, on what the tests and the lane leave idle."""
+read them run last. Side jobs (SIDE_JOBS: the recipe's runs and two simulations, which wait for nothing in
+real time) run in a thread of their own beside both at the lowest CPU priority, on the core time the tests
+and the lane leave idle."""
 
 from __future__ import annotations
 
