@@ -4,12 +4,17 @@
    whole chunk, as on every replan) and its postprocessor, timed on `--frames` observations of the
    training dataset. Floor: median and p99 under one tick (1/fps).
 2. The control loop: `lerobot-rollout` of the policy on `spectrobot_sim_so101` for `--episodes` episodes
-   of `--episode_s`; the robot counts the observation -> action steps of every episode (its labels'
-   `steps`). Floor: the achieved rate, steps / episode_s, >= 99 % of fps in every episode.
+   of `--episode_s`. Each control step records one frame, so the achieved rate is the episode's length in
+   the dataset lerobot-rollout writes, over `--episode_s`. Floor: >= 99 % of fps in every episode.
 
 Run: .venv/bin/python benchmarks/bench_realtime.py POLICY_DIR DATASET_ROOT --work outputs/rt
-     [--tactile "{height: 64, n_fft: 512}"] [--top 48x64] [--episodes 2] [--episode_s 12] [--threads N]
+     [--tactile "{height: 64, n_fft: 512}"] [--top 48x64] [--episodes 2] [--episode_s 12] [--threads N] [--compile]
 --threads sets torch's (and OpenMP's) threads in both parts; default: torch's own choice (the cores).
+--compile times what `lerobot-rollout --use_torch_compile=true` runs: `predict_action_chunk` through
+torch.compile (inductor), with TORCHINDUCTOR_FREEZING=1 (weights frozen and prepacked for oneDNN: at batch 1
+PyTorch's eager CPU path runs the small 3x3 convolutions through its slower im2col kernel). LeRobot 0.6.1's
+synchronous engine compiles in the first policy tick of the first episode (20-60 s here), so the rollout
+then plays one warm-up episode more, reported and left out of the floor, as a user would run one.
 Exits 1 when a floor is not met. Run it on a quiet machine: it measures this CPU, not the code.
 """
 
@@ -26,17 +31,19 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from lerobot.datasets import LeRobotDataset
+import torch._inductor.config as inductor_config
+from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 
 from spectrobot_lerobot.analysis.predictor import load_policy
-from spectrobot_lerobot.episodes import read_episodes
 
 RATE_FLOOR = 0.99
 
 
-def inference_ms(policy_dir: Path, root: Path, frames: int) -> list[float]:
+def inference_ms(policy_dir: Path, root: Path, frames: int, compile_: bool) -> list[float]:
     ds = LeRobotDataset("local/realtime", root=root)
     policy, pre, post = load_policy(policy_dir, ds.meta, "cpu")
+    if compile_:  # as lerobot-rollout's --use_torch_compile=true wraps it
+        policy.predict_action_chunk = torch.compile(policy.predict_action_chunk, backend="inductor", mode="default")
     keys = list(policy.config.input_features)
     picks = np.linspace(0, len(ds) - 1, frames + 5).astype(int)
     times = []
@@ -47,13 +54,13 @@ def inference_ms(policy_dir: Path, root: Path, frames: int) -> list[float]:
             policy.reset()
             start = time.perf_counter()
             post(policy.select_action(pre(dict(obs))))
-            if n >= 5:  # the first calls warm up the allocator and the kernels
+            if n >= 5:  # the first calls warm up the allocator and the kernels (and compile)
                 times.append((time.perf_counter() - start) * 1e3)
     return times
 
 
 def rollout_rates(policy_dir: Path, work: Path, tactile: str, top: tuple[int, int], episodes: int,
-                  episode_s: float, fps: int, threads: int | None) -> list[float]:
+                  episode_s: float, fps: int, threads: int | None, compile_: bool) -> list[float]:
     labels = work / "rollout" / "spectrobot_episodes.jsonl"
     for old in (work / "rollout", work / "rollout_dataset"):
         shutil.rmtree(old, ignore_errors=True)
@@ -66,7 +73,7 @@ def rollout_rates(policy_dir: Path, work: Path, tactile: str, top: tuple[int, in
         "--dataset.repo_id=local/rollout_realtime", f"--dataset.root={work / 'rollout_dataset'}",
         "--dataset.push_to_hub=false", "--dataset.single_task=Pick up the box, shake it, and put it in the bin",
         f"--dataset.num_episodes={episodes}", f"--dataset.episode_time_s={episode_s}", "--dataset.reset_time_s=0",
-        f"--dataset.fps={fps}", "--play_sounds=false",
+        f"--dataset.fps={fps}", "--play_sounds=false", f"--use_torch_compile={str(compile_).lower()}",
     ]
     env = os.environ | {"HF_HUB_OFFLINE": "1", "HF_HOME": str(work / "hf")}
     if threads is not None:
@@ -76,7 +83,8 @@ def rollout_rates(policy_dir: Path, work: Path, tactile: str, top: tuple[int, in
         code = subprocess.run(command, env=env, stdout=out, stderr=subprocess.STDOUT, check=False).returncode
     if code != 0:
         raise SystemExit(f"lerobot-rollout failed (exit {code}); its output: {log}")
-    return [e.steps / episode_s for e in read_episodes([labels]) if e.steps is not None]
+    lengths = LeRobotDatasetMetadata("local/rollout_realtime", root=work / "rollout_dataset").episodes["length"]
+    return [int(n) / episode_s for n in lengths]
 
 
 def main() -> int:
@@ -91,7 +99,11 @@ def main() -> int:
     ap.add_argument("--episode_s", type=float, default=12.0)
     ap.add_argument("--fps", type=int, default=30)
     ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
+    ap.add_argument("--compile", action="store_true", help="torch.compile, as --use_torch_compile=true runs it")
     args = ap.parse_args()
+    if args.compile:  # the lerobot-rollout it starts reads the variable; this process has imported inductor
+        os.environ["TORCHINDUCTOR_FREEZING"] = "1"
+        inductor_config.freezing = True
     if args.threads is not None:
         if args.threads < 1:
             ap.error(f"--threads={args.threads} is invalid: it must be a whole number >= 1")
@@ -101,15 +113,20 @@ def main() -> int:
     tick_ms = 1e3 / args.fps
     failures = []
 
-    times = inference_ms(args.policy, args.root, args.frames)
+    times = inference_ms(args.policy, args.root, args.frames, args.compile)
     median, p99 = statistics.median(times), float(np.percentile(times, 99))
     print(f"chunk inference, {len(times)} observations, torch threads {torch.get_num_threads()}: "
           f"median {median:.1f} ms, p99 {p99:.1f} ms, max {max(times):.1f} ms (one tick: {tick_ms:.1f} ms)")
     if not (median < tick_ms and p99 < tick_ms):
         failures.append("chunk inference is not under one tick")
 
-    rates = rollout_rates(args.policy, args.work, args.tactile, top, args.episodes, args.episode_s, args.fps,
-                          args.threads)
+    warmup = 1 if args.compile else 0
+    rates = rollout_rates(args.policy, args.work, args.tactile, top, args.episodes + warmup, args.episode_s,
+                          args.fps, args.threads, args.compile)
+    if warmup and rates:
+        print(f"lerobot-rollout, warm-up episode (torch.compile in its first policy tick): "
+              f"{rates[0]:.2f} Hz, left out")
+        rates = rates[warmup:]
     shown = ", ".join(f"{r:.2f} Hz ({r / args.fps:.1%})" for r in rates)
     print(f"lerobot-rollout, {len(rates)} episodes of {args.episode_s:g} s at {args.fps} fps: achieved {shown}")
     if len(rates) != args.episodes or min(rates, default=0.0) < RATE_FLOOR * args.fps:

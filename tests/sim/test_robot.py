@@ -133,6 +133,34 @@ def test_one_label_per_episode_numbered_like_the_dataset_even_under_load(tmp_pat
     assert [e.steps for e in labels] == ran
 
 
+def return_home(robot, start: dict) -> None:
+    """lerobot-rollout's return to the start pose: one observation, then a burst of 50 Hz actions."""
+    robot.get_observation()
+    for _ in range(25):
+        robot.send_action(start)
+        time.sleep(0.02)
+
+
+@pytest.mark.timeout(60)
+def test_a_return_home_ends_the_box_even_right_after_a_one_step_episode(tmp_path):
+    """torch.compile spends a short first episode on its first inference: one step, a quick save (no pause),
+    the return home, the next episode. The two are two boxes, as they are two episodes in the dataset."""
+    robot, teleop = make(tmp_path, gap=0.75)
+    teleop.connect()
+    robot.connect()
+    try:
+        start = {k: v for k, v in robot.get_observation().items() if k.endswith(".pos")}
+        robot.send_action(teleop.get_action())  # the one-step episode (the observation above opened it)
+        return_home(robot, start)  # at once: saving one frame takes less than episode_gap_s
+        steps = [0]
+        control_loop(robot, teleop, 1.0, steps)
+    finally:
+        robot.disconnect()
+        teleop.disconnect()
+    labels = read_episodes([tmp_path / "labels.jsonl"])
+    assert [(e.episode, e.steps) for e in labels] == [(0, 1), (1, steps[0])]
+
+
 def test_a_robot_reconnects_to_the_same_world_its_camera_hears(tmp_path):
     robot, teleop = make(tmp_path, tactile=SpectrobotCameraConfig(source=SimWorldSourceConfig(), width=32))
     teleop.connect()

@@ -12,9 +12,11 @@ stop to save the episode). A box counts as an episode only if the control loop r
 control loops of lerobot-record and lerobot-rollout, 0.6 and 0.7, send one action per observation and
 record one frame per step). So the observation lerobot-rollout takes at start-up (no action) and its
 returns to the start pose (one observation, then a burst of actions) make no episode, while an episode of a
-single step (a cold policy on a busy CPU can spend a short `episode_time_s` on its first inference) counts;
-the numbers of the counted boxes are the dataset's episode numbers 0, 1, 2, ... (a box that does not count
-is replaced by the next one under the same number: same pose, same content). `auto_next_s` (off by
+single step (a cold policy on a busy CPU, or torch.compile, can spend a short `episode_time_s` on its first
+inference) counts. A return to the start pose also ends the box (lerobot-rollout returns between episodes,
+and saving a one-frame episode takes less than `episode_gap_s`). The numbers of the counted boxes are the
+dataset's episode numbers 0, 1, 2, ... (a box that does not count is replaced by the next one under the
+same number: same pose, same content). `auto_next_s` (off by
 default) also starts a new box once the previous one has been released that long, for free-running use.
 Each counted box's content and fate are appended to `labels_path`.
 """
@@ -87,6 +89,7 @@ class SpectrobotSimSO101(Robot):
         self._done_since: float | None = None
         self._observed = False  # an observation is open: the actions since it are counted
         self._actions = 0  # actions since the open observation
+        self._returned = False  # a burst of actions (a return to the start pose) ended the box
         self._steps = 0  # control steps on the current box: observations followed by exactly one action
         self._episodes = 0  # boxes counted as episodes so far: the next one's number
 
@@ -154,6 +157,8 @@ class SpectrobotSimSO101(Robot):
         none (a start-up observation) or by a burst (a return to the start pose) it was not."""
         if self._observed and self._actions == 1:
             self._steps += 1
+        elif self._observed and self._actions > 1:
+            self._returned = True
         self._observed = False
         self._actions = 0
 
@@ -169,10 +174,11 @@ class SpectrobotSimSO101(Robot):
             self._done_since = now
         auto = self.config.auto_next_s
         finished = auto is not None and self._done_since is not None and now - self._done_since >= auto
-        if ep is None or paused or finished:
+        if ep is None or paused or finished or self._returned:
             self._finish_episode(world)
             world.begin_episode(self._episodes)
             self._done_since = None
+            self._returned = False
             self._steps = 0
         world.sync()
 

@@ -8,6 +8,7 @@ transients that ring the gripper's resonances. Levels are in g and sit inside th
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Hashable, Mapping
 from dataclasses import dataclass
@@ -45,15 +46,25 @@ def _chunk_seed(seed: int, channel: int, chunk: int, *extra: int) -> list[int]:
     return [seed, channel, chunk, *extra] if chunk >= 0 else [seed, channel, -chunk, *extra, 1]
 
 
+@functools.lru_cache(maxsize=64)
+def _noise_chunk(seed: int, channel: int, chunk: int) -> np.ndarray:
+    """One chunk of unit white noise, read-only. Cached: a stream read in small blocks (a 5 ms poll) touches
+    each chunk many times, and seeding a generator costs more than the block's other samples."""
+    x = np.random.default_rng(_chunk_seed(seed, channel, chunk)).standard_normal(CHUNK)
+    x.flags.writeable = False
+    return x
+
+
 def noise_floor(seed: int, channel: int, start: int, n: int, sample_rate: float,
                 density: float = NOISE_DENSITY) -> np.ndarray:
     """White noise of the given one-sided PSD (unit^2/Hz), drawn chunk by chunk so it is index-exact."""
     std = np.sqrt(density * sample_rate / 2.0)
     first, last = start // CHUNK, (start + n - 1) // CHUNK
-    parts = [np.random.default_rng(_chunk_seed(seed, channel, c)).standard_normal(CHUNK)
-             for c in range(first, last + 1)]
-    whole = np.concatenate(parts) if parts else np.empty(0)
     off = start - first * CHUNK
+    if first == last:  # a block inside one chunk, as most streamed blocks are: no copy of the chunk
+        return std * _noise_chunk(seed, channel, first)[off:off + n]
+    parts = [_noise_chunk(seed, channel, c) for c in range(first, last + 1)]
+    whole = np.concatenate(parts) if parts else np.empty(0)
     return std * whole[off:off + n]
 
 
