@@ -21,6 +21,7 @@ Exits 1 when a floor is not met. Run it on a quiet machine: it measures this CPU
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import statistics
@@ -92,8 +93,9 @@ def main() -> int:
     ap.add_argument("policy", type=Path, help="a pretrained_model folder")
     ap.add_argument("root", type=Path, help="the dataset the policy was trained on (for its features)")
     ap.add_argument("--work", type=Path, default=Path("outputs/realtime"))
-    ap.add_argument("--tactile", default="{height: 64, n_fft: 512}", help="the camera settings it was trained with")
-    ap.add_argument("--top", default="48x64", help="top camera HEIGHTxWIDTH it was trained with")
+    ap.add_argument("--tactile", default=None, help="the camera settings it was trained with (default: "
+                    "the policy's image size, n_fft 512: {height: H, width: W, n_fft: 512})")
+    ap.add_argument("--top", default=None, help="top camera HEIGHTxWIDTH it was trained with (default: the policy's)")
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--episodes", type=int, default=2)
     ap.add_argument("--episode_s", type=float, default=12.0)
@@ -108,7 +110,13 @@ def main() -> int:
         if args.threads < 1:
             ap.error(f"--threads={args.threads} is invalid: it must be a whole number >= 1")
         torch.set_num_threads(args.threads)
-    top = tuple(int(v) for v in args.top.lower().split("x"))
+    shapes = {k.rsplit(".", 1)[-1]: v["shape"] for k, v in
+              json.loads((args.policy / "config.json").read_text())["input_features"].items()}
+    if args.tactile is None:
+        if "tactile" not in shapes:
+            ap.error(f"{args.policy} has no observation.images.tactile input; give --tactile")
+        args.tactile = f"{{height: {shapes['tactile'][1]}, width: {shapes['tactile'][2]}, n_fft: 512}}"
+    top = tuple(int(v) for v in args.top.lower().split("x")) if args.top else tuple(shapes.get("top", [3, 48, 64])[1:])
     args.work.mkdir(parents=True, exist_ok=True)
     tick_ms = 1e3 / args.fps
     failures = []

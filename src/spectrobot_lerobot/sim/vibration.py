@@ -136,13 +136,21 @@ class SensorSynth:
             x += noise_floor(self.seed + 1, self.stream, self.index, n, fs, density=density)
         # impacts ring the gripper's modes; rings started in earlier blocks carry on
         self._active = [i for i in self._active + impacts if i.time + RING_S > t0]
-        for imp in self._active:
-            lo, hi = np.searchsorted(t, [imp.time, imp.time + RING_S])
-            if hi <= lo:
-                continue
-            tt = (t[lo:hi] - imp.time)[:, None]
-            m = self._modes
-            ring = imp.gains[m] * np.exp(-tt / self._decay[m]) * np.sin(2 * np.pi * MODES_HZ[m] * tt + imp.phases[m])
-            x[lo:hi] += imp.amplitude * np.sum(ring, axis=1)
+        if self._active and n:
+            x = self._ring(x, t)
         self.index += n
         return x
+
+    def _ring(self, x: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """x plus every active impact's ring over its span [time, time + RING_S) of the block's times t. All
+        impacts at once (a shaken box of seven has ~180 ringing), added in their order, as one at a time would."""
+        m, active = self._modes, self._active
+        times = np.array([i.time for i in active])[:, None]
+        amps = np.array([i.amplitude for i in active])[:, None]
+        gains = np.array([i.gains for i in active])[:, m][:, None, :]
+        phases = np.array([i.phases for i in active])[:, m][:, None, :]
+        tt = (t[None, :] - times)[:, :, None]  # (impacts, samples, 1)
+        ring = gains * np.exp(-tt / self._decay[m]) * np.sin(2 * np.pi * MODES_HZ[m] * tt + phases)
+        alive = (t[None, :] >= times) & (t[None, :] < times + RING_S)
+        rows = np.where(alive, amps * np.sum(ring, axis=2), 0.0)
+        return np.add.reduce(np.concatenate((x[None, :], rows)), axis=0)  # row by row, from x
