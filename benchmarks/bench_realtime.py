@@ -9,6 +9,7 @@
 
 Run: .venv/bin/python benchmarks/bench_realtime.py POLICY_DIR DATASET_ROOT --work outputs/rt
      [--tactile "{height: 64, n_fft: 512}"] [--top 48x64] [--episodes 2] [--episode_s 12] [--threads N] [--compile]
+     [--rollout_arg=--dataset.num_image_writer_processes=1 ...]
 --threads sets torch's (and OpenMP's) threads in both parts; default: torch's own choice (the cores).
 --compile times what `lerobot-rollout --use_torch_compile=true` runs: `predict_action_chunk` through
 torch.compile (inductor), with TORCHINDUCTOR_FREEZING=1 (weights frozen and prepacked for oneDNN: at batch 1
@@ -61,7 +62,7 @@ def inference_ms(policy_dir: Path, root: Path, frames: int, compile_: bool) -> l
 
 
 def rollout_rates(policy_dir: Path, work: Path, tactile: str, top: tuple[int, int], episodes: int,
-                  episode_s: float, fps: int, threads: int | None, compile_: bool) -> list[float]:
+                  episode_s: float, fps: int, threads: int | None, compile_: bool, extra: list[str]) -> list[float]:
     labels = work / "rollout" / "spectrobot_episodes.jsonl"
     for old in (work / "rollout", work / "rollout_dataset"):
         shutil.rmtree(old, ignore_errors=True)
@@ -74,7 +75,7 @@ def rollout_rates(policy_dir: Path, work: Path, tactile: str, top: tuple[int, in
         "--dataset.repo_id=local/rollout_realtime", f"--dataset.root={work / 'rollout_dataset'}",
         "--dataset.push_to_hub=false", "--dataset.single_task=Pick up the box, shake it, and put it in the bin",
         f"--dataset.num_episodes={episodes}", f"--dataset.episode_time_s={episode_s}", "--dataset.reset_time_s=0",
-        f"--dataset.fps={fps}", "--play_sounds=false", f"--use_torch_compile={str(compile_).lower()}",
+        f"--dataset.fps={fps}", "--play_sounds=false", f"--use_torch_compile={str(compile_).lower()}", *extra,
     ]
     env = os.environ | {"HF_HUB_OFFLINE": "1", "HF_HOME": str(work / "hf")}
     if threads is not None:
@@ -102,6 +103,8 @@ def main() -> int:
     ap.add_argument("--fps", type=int, default=30)
     ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
     ap.add_argument("--compile", action="store_true", help="torch.compile, as --use_torch_compile=true runs it")
+    ap.add_argument("--rollout_arg", action="append", default=[], metavar="ARG",
+                    help="one more lerobot-rollout argument (repeatable; later ones win)")
     args = ap.parse_args()
     if args.compile:  # the lerobot-rollout it starts reads the variable; this process has imported inductor
         os.environ["TORCHINDUCTOR_FREEZING"] = "1"
@@ -130,7 +133,7 @@ def main() -> int:
 
     warmup = 1 if args.compile else 0
     rates = rollout_rates(args.policy, args.work, args.tactile, top, args.episodes + warmup, args.episode_s,
-                          args.fps, args.threads, args.compile)
+                          args.fps, args.threads, args.compile, args.rollout_arg)
     if warmup and rates:
         print(f"lerobot-rollout, warm-up episode (torch.compile in its first policy tick): "
               f"{rates[0]:.2f} Hz, left out")
