@@ -41,9 +41,11 @@ from spectrobot_lerobot.analysis.predictor import load_policy
 RATE_FLOOR = 0.99
 
 
-def inference_ms(policy_dir: Path, root: Path, frames: int, compile_: bool) -> list[float]:
+def inference_ms(policy_dir: Path, root: Path, frames: int, compile_: bool, channels_last: bool = False) -> list[float]:
     ds = LeRobotDataset("local/realtime", root=root)
     policy, pre, post = load_policy(policy_dir, ds.meta, "cpu")
+    if channels_last:  # the weights only: no stock setting reaches it (benchmarks/bench_inference_modes.py)
+        policy = policy.to(memory_format=torch.channels_last)
     if compile_:  # as lerobot-rollout's --use_torch_compile=true wraps it
         policy.predict_action_chunk = torch.compile(policy.predict_action_chunk, backend="inductor", mode="default")
     keys = list(policy.config.input_features)

@@ -29,7 +29,11 @@
 # always starts at the same pose: without it the policy never leaves home (CAMERAS=tactile: 0/40 lifted), as
 # the arm at home looks the same before the reach and after the return; only the scene tells them apart. (A
 # demonstrator that rests rolled lets a tactile-only policy do the motion, but it sorts at chance, and the
-# two-camera policy on it sorts worse: docs/results.md, stop 24.)
+# two-camera policy on it sorts worse: docs/results.md, stop 24.) 32 rows instead of 64 train twice as fast
+# and sort at chance (stop 27).
+# Live, at 30 fps: `TORCHINDUCTOR_FREEZING=1 lerobot-rollout ... --use_torch_compile=true` (weights frozen for
+# oneDNN: 2x faster than eager here), with one warm-up episode, since the first policy tick compiles
+# (benchmarks/bench_realtime.py POLICY DATASET --compile measures it; docs/results.md, stop 27).
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/../scripts/env.sh"
 cd "$ROOT"
