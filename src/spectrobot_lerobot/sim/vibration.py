@@ -21,6 +21,7 @@ MODES_HZ = np.array([1_850.0, 4_300.0, 7_600.0, 12_500.0, 23_000.0, 41_000.0, 61
 MODE_GAIN = np.array([1.0, 0.8, 0.9, 0.6, 0.5, 0.35, 0.25])
 MODE_Q = 25.0
 RING_S = 0.03  # an impact is synthesised over this span (all modes are > 40 dB down by then)
+RING_GROUP_VALUES = 32_768  # impacts x samples x modes computed at once: temporaries that stay in cache
 IMPACT_GAIN = 20.0  # g per (kg m/s): a 6.5 g nut hitting at 0.5 m/s rings at ~0.07 g
 MIN_IMPACT_SPEED = 0.01  # m/s: below this the object is resting, not hitting
 
@@ -142,15 +143,21 @@ class SensorSynth:
         return x
 
     def _ring(self, x: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """x plus every active impact's ring over its span [time, time + RING_S) of the block's times t. All
-        impacts at once (a shaken box of seven has ~180 ringing), added in their order, as one at a time would."""
+        """x plus every active impact's ring over its span [time, time + RING_S) of the block's times t. Many
+        impacts at once (a shaken box of seven has ~180 ringing), in groups small enough for the CPU's cache,
+        added in their order, as one at a time would."""
         m, active = self._modes, self._active
         times = np.array([i.time for i in active])[:, None]
         amps = np.array([i.amplitude for i in active])[:, None]
         gains = np.array([i.gains for i in active])[:, m][:, None, :]
         phases = np.array([i.phases for i in active])[:, m][:, None, :]
-        tt = (t[None, :] - times)[:, :, None]  # (impacts, samples, 1)
-        ring = gains * np.exp(-tt / self._decay[m]) * np.sin(2 * np.pi * MODES_HZ[m] * tt + phases)
-        alive = (t[None, :] >= times) & (t[None, :] < times + RING_S)
-        rows = np.where(alive, amps * np.sum(ring, axis=2), 0.0)
-        return np.add.reduce(np.concatenate((x[None, :], rows)), axis=0)  # row by row, from x
+        omega, decay = 2 * np.pi * MODES_HZ[m], self._decay[m]
+        group = max(1, RING_GROUP_VALUES // (len(t) * int(m.sum())))
+        for a in range(0, len(active), group):
+            b = a + group
+            tt = (t[None, :] - times[a:b])[:, :, None]  # (impacts, samples, 1)
+            ring = gains[a:b] * np.exp(-tt / decay) * np.sin(omega * tt + phases[a:b])
+            alive = (t[None, :] >= times[a:b]) & (t[None, :] < times[a:b] + RING_S)
+            rows = np.where(alive, amps[a:b] * np.sum(ring, axis=2), 0.0)
+            x = np.add.reduce(np.concatenate((x[None, :], rows)), axis=0)  # row by row, from x
+        return x
