@@ -30,7 +30,7 @@ from spectrobot_lerobot.sim.expert import (
     expert_action,
     expert_point,
 )
-from spectrobot_lerobot.sim.vibration import CONTENTS, MODES_HZ, Rattle
+from spectrobot_lerobot.sim.vibration import CONTENTS, MODE_Q, MODES_HZ, RING_S, Impact, Rattle, SensorSynth
 from spectrobot_lerobot.sim.world import BIN_R, BOX_PAN_DEG, BOX_R, CLASSES, HOME_TIP, World, reach_fraction
 
 FS = 20_000.0
@@ -146,6 +146,38 @@ def test_same_seed_same_samples_and_another_seed_differs():
     c = np.concatenate(run_episode(1, seed=6).samples)
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a[: len(c)], c[: len(a)])
+
+
+@pytest.mark.parametrize("fs", [2_000.0, 20_000.0, 200_000.0])  # no mode, 3 modes, all 7 below Nyquist
+def test_impacts_ring_exactly_as_one_at_a_time_would_add_them(fs):
+    """The synthesis adds all ringing impacts of a block at once; its samples are those of adding each
+    impact's ring over [time, time + RING_S) in turn, at every rate and block split, to rounding: numpy's
+    vectorised exp and sin can differ in the last bit with the arrays' shapes (measured: 1 sample in 1161 by
+    5.6e-17 here), so not bit for bit. A ring left out or misplaced differs by > 1e-4 g."""
+    rng = np.random.default_rng(7)
+    impacts = [Impact(float(t), float(a), rng.uniform(0.3, 1.0, len(MODES_HZ)), rng.uniform(0, 2 * np.pi,
+               len(MODES_HZ))) for t, a in zip(np.sort(rng.uniform(0.0, 0.05, 300)), rng.uniform(0.01, 0.1, 300),
+                                                strict=True)]
+    synth, still = SensorSynth(fs, seed=3, n_joints=6), np.zeros(6)
+    plain = SensorSynth(fs, seed=3, n_joints=6)  # the same noise, no impacts
+    t0, got, want = 0.0, [], []
+    for n in (int(0.005 * fs), 1, int(0.013 * fs), int(0.04 * fs)):  # blocks of 5 ms, 1 sample, 13 ms, 40 ms
+        t = t0 + np.arange(n) / fs
+        new = [i for i in impacts if t0 <= i.time < t0 + n / fs]
+        got.append(synth.render(n, t0, still, new))
+        x = plain.render(n, t0, still, [])
+        modes = 0.45 * fs > MODES_HZ
+        for imp in impacts:
+            lo, hi = np.searchsorted(t, [imp.time, imp.time + RING_S])
+            if hi > lo and modes.any():
+                tt = (t[lo:hi] - imp.time)[:, None]
+                ring = imp.gains[modes] * np.exp(-tt / (MODE_Q / (np.pi * MODES_HZ[modes]))) * np.sin(
+                    2 * np.pi * MODES_HZ[modes] * tt + imp.phases[modes])
+                x[lo:hi] += imp.amplitude * np.sum(ring, axis=1)
+        want.append(x)
+        t0 += n / fs
+    np.testing.assert_allclose(np.concatenate(got), np.concatenate(want), rtol=0, atol=1e-12)
+    assert np.isfinite(np.concatenate(got)).all()
 
 
 def test_the_shake_accelerates_the_box_as_its_amplitude_and_frequency_imply(runs):

@@ -147,6 +147,8 @@ class SensorSynth:
         impacts at once (a shaken box of seven has ~180 ringing), in groups small enough for the CPU's cache,
         added in their order, as one at a time would."""
         m, active = self._modes, self._active
+        if not m.any():  # a sample rate below the lowest mode's: nothing rings
+            return x
         times = np.array([i.time for i in active])[:, None]
         amps = np.array([i.amplitude for i in active])[:, None]
         gains = np.array([i.gains for i in active])[:, m][:, None, :]
