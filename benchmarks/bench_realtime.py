@@ -108,6 +108,11 @@ def main() -> int:
     ap.add_argument("--rollout_arg", action="append", default=[], metavar="ARG",
                     help="one more lerobot-rollout argument (repeatable; later ones win)")
     args = ap.parse_args()
+    for name in ("frames", "episodes"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name}={getattr(args, name)} is invalid: it must be a whole number >= 1")
+    if not args.episode_s > 0:
+        ap.error(f"--episode_s={args.episode_s} is invalid: it must be a number of seconds > 0")
     if args.compile:  # the lerobot-rollout it starts reads the variable; this process has imported inductor
         os.environ["TORCHINDUCTOR_FREEZING"] = "1"
         inductor_config.freezing = True
@@ -115,6 +120,9 @@ def main() -> int:
         if args.threads < 1:
             ap.error(f"--threads={args.threads} is invalid: it must be a whole number >= 1")
         torch.set_num_threads(args.threads)
+    if not (args.policy / "config.json").is_file():
+        ap.error(f"{args.policy} is no pretrained_model folder (no config.json), e.g. "
+                 "outputs/cpu_recipe/train/checkpoints/last/pretrained_model")
     shapes = {k.rsplit(".", 1)[-1]: v["shape"] for k, v in
               json.loads((args.policy / "config.json").read_text())["input_features"].items()}
     if args.tactile is None:
