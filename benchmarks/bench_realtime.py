@@ -23,7 +23,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import re
 import shutil
 import statistics
 import subprocess
@@ -108,11 +110,13 @@ def main() -> int:
     ap.add_argument("--rollout_arg", action="append", default=[], metavar="ARG",
                     help="one more lerobot-rollout argument (repeatable; later ones win)")
     args = ap.parse_args()
-    for name in ("frames", "episodes"):
+    for name in ("frames", "episodes", "fps"):
         if getattr(args, name) < 1:
             ap.error(f"--{name}={getattr(args, name)} is invalid: it must be a whole number >= 1")
-    if not args.episode_s > 0:
-        ap.error(f"--episode_s={args.episode_s} is invalid: it must be a number of seconds > 0")
+    if not 0 < args.episode_s < math.inf:
+        ap.error(f"--episode_s={args.episode_s} is invalid: it must be a finite number of seconds > 0")
+    if args.top is not None and not re.fullmatch(r"[1-9]\d*x[1-9]\d*", args.top.lower()):
+        ap.error(f"--top={args.top!r} is invalid: allowed HEIGHTxWIDTH in pixels, e.g. 48x64")
     if args.compile:  # the lerobot-rollout it starts reads the variable; this process has imported inductor
         os.environ["TORCHINDUCTOR_FREEZING"] = "1"
         inductor_config.freezing = True
