@@ -24,9 +24,17 @@ fi
 STAMP="$VENV/.spectrobot-installed"
 WANT="$( (cat "$ROOT/pyproject.toml"; echo "$LEROBOT_PIN") | sha256sum | cut -d' ' -f1)"
 if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$WANT" ]; then
+  # torch's CUDA build and its libraries take ~6.5 GB in the venv; pip's wheel cache would double that, and a
+  # full disk otherwise shows up as a pip OSError in the middle of its output
+  NEED_GB=8
+  FREE_GB=$(df -P -BG "$VENV" | awk 'NR == 2 {sub("G", "", $4); print $4}')
+  if [ ! -d "$VENV/lib/python3.12/site-packages/torch" ] && [ "${FREE_GB:-0}" -lt "$NEED_GB" ]; then
+    echo "spectrobot: installing needs about $NEED_GB GB free on the disk of $VENV; it has ${FREE_GB:-0} GB (free some space, or set SPECTROBOT_VENV to a folder on a larger disk)" >&2
+    exit 1
+  fi
   echo "spectrobot: installing the package and its test tools into $VENV (first time: a few minutes)" >&2
   "$VENV/bin/python" -m pip install -q --upgrade pip 2>&1 | grep -v "is ignored" >&2 || true
-  "$VENV/bin/python" -m pip install -q -e "$ROOT[dev]" -c <(echo "$LEROBOT_PIN") 2>&1 | grep -v "is ignored" >&2 || true
+  PIP_NO_CACHE_DIR=1 "$VENV/bin/python" -m pip install -q -e "$ROOT[dev]" -c <(echo "$LEROBOT_PIN") 2>&1 | grep -v "is ignored" >&2 || true
   # setuptools leaves src/*.egg-info behind, and the editable install puts src/ on sys.path: LeRobot would
   # find the distribution twice and import (and log) the plugin twice per process
   rm -rf "$ROOT"/src/*.egg-info
