@@ -165,19 +165,44 @@ def test_listen_plays_the_shifted_tone_into_an_alsa_file_sink(rig, capsys):
     assert not open_sources()
 
 
-def test_listen_divides_the_tone_into_an_alsa_file_sink(rig, capsys):
-    args = [a for a in ARGS if not a.startswith(("--shift_hz", "--band_high"))]
+def _offline(cfg: ListenConfig, seconds: float) -> np.ndarray:
+    """What the listener plays for the first `seconds` of its simulated source, sonified offline in one go."""
+    rate = cfg.camera.sample_rate
+    x = SimulatedSignal(cfg.camera.source.seed, rate).generate(0, 0, int((seconds + 1) * rate))  # from its first sample
+    return cfg.listener().sonifier.process(x).astype(np.float32)
+
+
+def _assert_plays_the_offline_chain(y: np.ndarray, want: np.ndarray) -> int:
+    """`y` (played) is `want` sample for sample from the first sound on (the prefill before it is silence);
+    returns how many samples were compared."""
+    assert np.abs(want[:OUT_RATE]).max() > 0.05  # a signal to compare, not silence
+    start = int(np.flatnonzero(np.abs(y) > 0)[0]) - int(np.flatnonzero(np.abs(want) > 0)[0])  # after the prefill
+    n = len(y) - start
+    np.testing.assert_allclose(y[start:], want[:n], rtol=0, atol=1e-6 * np.abs(want[:n]).max())
+    return n
+
+
+def test_listen_divides_by_two_exactly_as_the_offline_chain_in_simulated_time(alsa, capsys):
+    """--divide through the tool, PortAudio and ALSA's file plugin over `null`, fed by the unpaced simulated
+    source: as fast as the chain runs, so no real-time wait (the pitch and level of a divided tone are the
+    pure chain's test above; keeping up with a paced card is the shifted tone's test below)."""
+    played = alsa.add_file_sink("fast_speaker")
+    alsa.refresh()
+    argv = ["--camera.source.type=simulated", "--camera.source.seed=4", "--camera.source.paced=false",
+            "--camera.n_fft=512", "--output=fast_speaker", f"--output_rate={OUT_RATE}", "--gain_db=20", "--divide=2"]
     with pytest.raises(SystemExit) as exit_:
-        main([*args, "--band_high=43000", "--divide=2", "--seconds=4"])
+        main([*argv, "--seconds=1"])
     out = capsys.readouterr()
     assert exit_.value.code == 0, out.err
-    assert "divided by 2" in out.out and "0 output underflows, 0 clipped" in out.out
-    y = np.fromfile(rig.played, "<f4").reshape(-1, 2)[:, 0].astype(np.float64)
-    sound = np.flatnonzero(np.abs(y) > 0.01)
-    steady = y[sound[0] + OUT_RATE // 10:sound[-1] - OUT_RATE // 10]
-    assert len(steady) >= 2.0 * OUT_RATE
-    assert _peak_hz(steady, OUT_RATE) == pytest.approx(TONE_HZ / 2, abs=2)
-    assert np.sqrt(np.mean(steady ** 2)) == pytest.approx(0.5 / np.sqrt(2), rel=0.05)
+    assert "divided by 2" in out.out and "0 lost samples played as silence, 0 output underflows" in out.out
+    y = np.fromfile(played, "<f4").reshape(-1, 2)
+    assert np.array_equal(y[:, 0], y[:, 1])
+    camera = SpectrobotCameraConfig(source=SimulatedSourceConfig(seed=4, paced=False), n_fft=512)
+    cfg = ListenConfig(camera=camera, output="fast_speaker", output_rate=OUT_RATE, gain_db=20, divide=2)
+    seconds = len(y) / OUT_RATE
+    assert seconds >= 2.0  # 1 s of wall time plays several seconds of an unpaced stream
+    assert _assert_plays_the_offline_chain(y[:, 0], _offline(cfg, seconds)) >= (seconds - 0.5) * OUT_RATE
+    assert not open_sources()
 
 
 def test_sixty_seconds_of_stream_play_without_a_dropout_in_simulated_time(alsa):
@@ -201,15 +226,8 @@ def test_sixty_seconds_of_stream_play_without_a_dropout_in_simulated_time(alsa):
     assert listener.error is None and listener.filled == 0 and listener.restarts == 0
     y = np.fromfile(played, "<f4").reshape(-1, 2)
     assert np.array_equal(y[:, 0], y[:, 1])
-    y = y[:, 0]
-    rate = camera.sample_rate
-    x = SimulatedSignal(4, rate).generate(0, 0, int((len(y) / OUT_RATE + 1) * rate))  # from its first sample
-    want = cfg.listener().sonifier.process(x).astype(np.float32)
-    assert np.abs(want[:OUT_RATE]).max() > 0.05  # a signal to compare, not silence
-    start = int(np.flatnonzero(np.abs(y) > 0)[0]) - int(np.flatnonzero(np.abs(want) > 0)[0])  # after the prefill
-    n = len(y) - start
+    n = _assert_plays_the_offline_chain(y[:, 0], _offline(cfg, len(y) / OUT_RATE))
     assert n >= 59 * OUT_RATE  # less what is in flight when the stream closes
-    np.testing.assert_allclose(y[start:], want[:n], rtol=0, atol=1e-6 * np.abs(want[:n]).max())
 
 
 def test_the_listener_shares_the_cameras_connection(rig):
