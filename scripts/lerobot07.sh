@@ -5,16 +5,14 @@
 # is what `pip install -U 'lerobot>=0.7,<0.8'` in this venv gives, without touching the venv (and in seconds,
 # where a second venv costs minutes: torch alone is ~5 GB). Exports SPECTROBOT_LEROBOT07 (the overlay) when
 # it is there; otherwise the 0.7 tests are skipped, or fail with CI=true (tests/system_parts.py).
+source "$ROOT/scripts/overlay.sh"
 LEROBOT07_WANT="${SPECTROBOT_LEROBOT07_WANT:-lerobot>=0.7,<0.8}"
 LEROBOT07="$VENV/lerobot07"
 LEROBOT07_STAMP="$(echo "$WANT $LEROBOT07_WANT" | sha256sum | cut -d' ' -f1)"  # $WANT: env.sh's venv stamp
 if [ ! -f "$LEROBOT07/.spectrobot-installed" ] || [ "$(cat "$LEROBOT07/.spectrobot-installed")" != "$LEROBOT07_STAMP" ]; then
   rm -rf "$LEROBOT07"
   # what pip would install into the venv for LeRobot 0.7: "name==version" per distribution
-  LEROBOT07_PLAN="$("$VENV/bin/python" -m pip install -q --dry-run --report - "$LEROBOT07_WANT" 2>/dev/null \
-    | "$VENV/bin/python" -c 'import json, sys
-print(" ".join(d["metadata"]["name"] + "==" + d["metadata"]["version"] for d in json.load(sys.stdin)["install"]))' \
-    2>/dev/null || true)"
+  LEROBOT07_PLAN="$(pip_plan "$LEROBOT07_WANT")"
   if [[ "$LEROBOT07_PLAN" =~ ^lerobot==0\.7\.[0-9]+$ ]]; then
     echo "spectrobot: adding $LEROBOT07_PLAN beside the venv's LeRobot (an overlay for the LeRobot 0.7 tests)" >&2
     "$VENV/bin/python" -m pip install -q --no-deps --target "$LEROBOT07" "$LEROBOT07_PLAN" 2>&1 | grep -v "is ignored" >&2 || true

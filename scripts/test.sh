@@ -8,6 +8,7 @@ set -euo pipefail
 export SPECTROBOT_TEST_DEPS=1  # the set-up also brings what the tests drive: PulseAudio, Xvfb, the ARM compiler
 source "$(dirname "${BASH_SOURCE[0]}")/env.sh"
 source "$ROOT/scripts/lerobot07.sh"  # SPECTROBOT_LEROBOT07: LeRobot 0.7 as an overlay, for the tests on both
+source "$ROOT/scripts/diffusers.sh"  # SPECTROBOT_DIFFUSERS: diffusers as an overlay, for the diffusion-policy test
 if [ "${SPECTROBOT_TEST_LEROBOT:-}" = "0.7" ]; then  # scripts/test-lerobot07.sh: the whole session on 0.7
   [ -n "${SPECTROBOT_LEROBOT07:-}" ] || { echo "spectrobot: no LeRobot 0.7 overlay (see above)" >&2; exit 1; }
   export PYTHONPATH="$SPECTROBOT_LEROBOT07${PYTHONPATH:+:$PYTHONPATH}"

@@ -1,5 +1,5 @@
-"""The system parts the tests drive (openDAQ's wheel, a C compiler, the ARM compiler, Xvfb, PortAudio, PulseAudio,
-LeRobot's diffusion extra, the LeRobot 0.7 overlay of scripts/lerobot07.sh). A test whose part is missing is
+"""The system parts the tests drive (openDAQ's wheel, a C compiler, the ARM compiler, Xvfb, PortAudio,
+PulseAudio, the overlays of scripts/diffusers.sh and scripts/lerobot07.sh). A test whose part is missing is
 skipped here, with its reason in the summary (`-rs`), and fails where `CI=true`: a CI run never passes by
 skipping what it was meant to test.
 """
@@ -7,6 +7,7 @@ skipping what it was meant to test.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import os
 import shutil
 from types import ModuleType
@@ -47,8 +48,20 @@ ARM_GCC = "arm-none-eabi-gcc", "apt-get install --no-install-recommends gcc-arm-
 XVFB = "Xvfb", "apt-get install --no-install-recommends xvfb"
 PORTAUDIO = "apt-get install --no-install-recommends libportaudio2, and pip install -e '.[dev]' (sounddevice)"
 PULSEAUDIO = "apt-get install --no-install-recommends pulseaudio pulseaudio-utils libasound2-plugins"
-DIFFUSERS = "pip install -e '.[dev]' (or pip install 'diffusers>=0.38,<0.40')"
+DIFFUSERS = "run the tests through scripts/test.sh, which builds it (scripts/diffusers.sh says why it could not)"
 LEROBOT07 = "run the tests through scripts/test.sh, which builds it (scripts/lerobot07.sh says why it could not)"
+
+
+def diffusers_env() -> dict[str, str]:
+    """The environment of a process that can import diffusers (LeRobot's diffusion extra): the overlay of
+    scripts/diffusers.sh first on PYTHONPATH, or this one where the venv has diffusers itself; skips the current
+    test (fails it with CI=true) when neither does."""
+    overlay = os.environ.get("SPECTROBOT_DIFFUSERS")
+    if overlay is not None:
+        return {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (overlay, os.environ.get("PYTHONPATH")) if p)}
+    if importlib.util.find_spec("diffusers") is None:
+        missing("diffusers (SPECTROBOT_DIFFUSERS, the overlay scripts/diffusers.sh builds)", DIFFUSERS)
+    return dict(os.environ)
 
 
 def require_lerobot07() -> None:

@@ -6,12 +6,14 @@ analysed twice (the same numbers: the tool promises it), with its attention; a s
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from system_parts import DIFFUSERS, require_module
+from system_parts import diffusers_env
 
 from spectrobot_lerobot.analysis.bands import column_groups, frequency_bands
 from spectrobot_lerobot.cli.saliency import main
@@ -138,29 +140,15 @@ def test_classes_average_successful_episodes_only(work, act_runs, capsys):
     assert "n=  1  sensitivity peak" in capsys.readouterr().out
 
 
-def test_a_diffusion_policy_gets_the_occlusion_analysis_and_a_clear_word_on_attention(work, capsys):
-    require_module("diffusers", "diffusers, which LeRobot's diffusion policy needs", DIFFUSERS)
-    from lerobot.datasets import LeRobotDataset
-    from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
-    from lerobot.policies.factory import dataset_to_policy_features, make_policy, make_pre_post_processors
-
-    ds = LeRobotDataset("local/shake_sort", root=work / "dataset")
-    # the tactile image and the state: LeRobot's diffusion wants every image input of one shape
-    inputs = {k: f for k, f in dataset_to_policy_features(ds.meta.features).items()
-              if k in ("observation.state", "observation.images.tactile")}
-    cfg = DiffusionConfig(device="cpu", crop_shape=None, down_dims=(16, 32), diffusion_step_embed_dim=16, n_groups=4,
-                          num_inference_steps=2, horizon=8, n_action_steps=4, pretrained_backbone_weights=None,
-                          spatial_softmax_num_keypoints=8, push_to_hub=False, input_features=inputs)
-    policy = make_policy(cfg, ds_meta=ds.meta)
-    pre, post = make_pre_post_processors(cfg, dataset_stats=ds.meta.stats)
-    path = work / "diffusion"
-    for part in (policy, pre, post):
-        part.save_pretrained(path)
-    code = run_main(main, [f"--policy.path={path}", f"--dataset.root={work / 'dataset'}", f"--out={work / 'diff'}",
-                           "--maps_per_class=0", "--episodes=[0]", *FAST])
-    captured = capsys.readouterr()
-    assert code == 0, captured.err[-2000:]
-    assert "attention: not available: policy type 'diffusion' has no attention" in captured.out
+def test_a_diffusion_policy_gets_the_occlusion_analysis_and_a_clear_word_on_attention(work):
+    # a process of its own: diffusers is importable only there (scripts/diffusers.sh says why)
+    env = diffusers_env()
+    script = Path(__file__).with_name("diffusion_saliency.py")
+    done = subprocess.run([sys.executable, str(script), str(work / "dataset"), str(work / "diffusion"),
+                           f"--out={work / 'diff'}", "--maps_per_class=0", "--episodes=[0]", *FAST],
+                          env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "attention: not available: policy type 'diffusion' has no attention" in done.stdout
     result = json.loads((work / "diff" / "saliency.json").read_text())
     assert not result["attention"]["available"] and "diffusion" in result["attention"]["reason"]
     assert result["method"]["sampling"] == "one fixed noise draw for every input"
