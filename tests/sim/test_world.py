@@ -231,8 +231,14 @@ def test_the_contents_settle_during_the_hold_and_the_carry_does_not_rattle(runs)
         assert carry.min() > -0.5 * G  # nothing on the box floor is lifted off it
 
 
-def test_the_expert_is_content_blind_until_the_decision():
-    runs = [run_episode(5, content=c, record_steps=True) for c in CLASSES]
+@pytest.fixture(scope="module")
+def swapped() -> list[Run]:
+    """One episode played with each of the four contents, every control step's action, joints and top image."""
+    return [run_episode(5, content=c, record_steps=True) for c in CLASSES]
+
+
+def test_the_expert_is_content_blind_until_the_decision(swapped):
+    runs = swapped
     decision = math.ceil(runs[0].plan.decision * 30 - 1e-9)
     for run in runs[1:]:
         for (a, q, top), (a0, q0, top0) in zip(run.actions[:decision], runs[0].actions[:decision], strict=True):
@@ -243,10 +249,10 @@ def test_the_expert_is_content_blind_until_the_decision():
                                   np.array([a for a, _, _ in runs[0].actions[decision:]]))  # then the bin differs
 
 
-def test_the_carry_heads_for_its_bin_from_its_first_frame():
+def test_the_carry_heads_for_its_bin_from_its_first_frame(swapped):
     # the decision is the robot's own action: from the carry's first control step on, the pan moves towards
     # the content's bin, and the four bins' carries differ at once
-    runs = [run_episode(2, content=c, record_steps=True) for c in CLASSES]
+    runs = swapped
     decision = math.ceil(runs[0].plan.decision * 30 - 1e-9)
     start = np.array([a for a, _, _ in runs[0].actions])[decision - 1, 0]
     for run in runs:
