@@ -82,6 +82,25 @@ def _decoded(item: dict, feature: str) -> np.ndarray:
     return np.round(item[feature].numpy().transpose(1, 2, 0) * 255).astype(np.uint8)
 
 
+DECODE_BATCH = 64  # frames decoded per forward pass of an episode's video (float32: ~40 MB at 224 x 224)
+
+
+def _episode_frames(src: Any, episode: int, span: range, feature: str) -> list[np.ndarray]:
+    """`feature`'s frames of one episode, as src[i] gives them, decoded in forward passes of the video with
+    LeRobot's own decoder at the same timestamps (src[i] opens and seeks every video of the dataset per item)."""
+    from lerobot.datasets.video_utils import decode_video_frames, get_safe_default_video_backend
+
+    path = src.root / src.meta.get_video_file_path(episode, feature)
+    offset = float(src.meta.episodes[episode][f"videos/{feature}/from_timestamp"])
+    times = [offset + float(t) for t in src.hf_dataset.select(span)["timestamp"]]
+    frames = []
+    for lo in range(0, len(times), DECODE_BATCH):
+        batch = decode_video_frames(path, times[lo:lo + DECODE_BATCH], src.tolerance_s,
+                                    get_safe_default_video_backend())
+        frames += [_decoded({feature: image}, feature) for image in batch]
+    return frames
+
+
 def _lossless(info: dict) -> bool:
     video = info.get("info", {})
     return video.get("video.crf") == 0 and video.get("video.pix_fmt") in ("yuvj444p", "yuvj420p", "gbrp")
@@ -298,7 +317,7 @@ def rerender(cfg: RerenderConfig) -> dict[str, Any]:
     spans = [range(int(starts[e]), int(ends[e])) for e in range(src.meta.total_episodes)]
     t0 = time.perf_counter()
     aligner = Aligner(sessions, original, tolerance, cfg.progress)
-    candidates = [aligner.candidates([_decoded(src[i], cfg.feature) for i in span]) for span in spans]
+    candidates = [aligner.candidates(_episode_frames(src, e, span, cfg.feature)) for e, span in enumerate(spans)]
     lengths = [len(span) for span in spans]
     candidates = aligner.refine(candidates, lengths, lambda e, k: _decoded(src[spans[e][k]], cfg.feature))
     placed = aligner.place(candidates, lengths)
