@@ -19,12 +19,20 @@ def new_threads(before: list[str]) -> list[str]:
     return sorted((Counter(spectrobot_threads()) - Counter(before)).elements())
 
 
+def own_threads() -> int:
+    """Threads of this process but the session lane's (tests/conftest.py), which end when their jobs do,
+    whatever test runs then."""
+    return sum(1 for t in threading.enumerate() if not t.name.startswith("pytest-lane"))
+
+
 def open_fds() -> int:
     return len(os.listdir("/proc/self/fd"))
 
 
 def native_threads() -> int:
-    return len(os.listdir("/proc/self/task"))
+    """Native threads of this process (openDAQ's C++ workers included) but the session lane's."""
+    lane = {str(t.native_id) for t in threading.enumerate() if t.name.startswith("pytest-lane")}
+    return len(set(os.listdir("/proc/self/task")) - lane)
 
 
 def assert_nothing_left(threads: list[str], fds: int) -> None:

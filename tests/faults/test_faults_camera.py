@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from leftovers import open_fds  # noqa: E402
+from leftovers import open_fds, own_threads  # noqa: E402
 
 from spectrobot_lerobot import SpectrobotCamera, SpectrobotCameraConfig, frame_clock, render_spectrogram
 from spectrobot_lerobot import camera as camera_module
@@ -252,12 +252,12 @@ def test_a_slow_opening_device_does_not_block_other_devices(monkeypatch, clean):
 def test_a_thousand_connect_disconnect_cycles_leak_nothing(clean):
     # 240 fps: a cycle waits ~4 ms for its first frame instead of 33 (the leak check is the same)
     cam = SpectrobotCamera(SpectrobotCameraConfig(width=16, height=16, n_fft=64, fps=240))
-    threads, fds = threading.active_count(), open_fds()
+    threads, fds = own_threads(), open_fds()
     for _ in range(1000):
         cam.connect()
         assert cam.read_latest().shape == (16, 16, 3)
         cam.disconnect()
-    assert threading.active_count() == threads and open_fds() == fds
+    assert own_threads() == threads and open_fds() == fds
 
 
 def test_frames_still_equal_the_offline_render_under_a_cpu_burner():

@@ -41,7 +41,7 @@ from spectrobot_lerobot.sources import (
 from spectrobot_lerobot.sources.teensy import TeensySource
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "teensy"))  # the fake device's helpers
-from leftovers import open_fds  # noqa: E402
+from leftovers import open_fds, own_threads  # noqa: E402
 from system_parts import CC, missing  # noqa: E402
 from teensy_fakes import FakeDevice, assert_exact, build, compiler, indices  # noqa: E402
 
@@ -459,10 +459,10 @@ def test_a_thousand_connect_disconnect_cycles_leak_nothing(clean, plug):
         source=TeensySourceConfig(port=fake.port, sample_rate=200_000.0), n_fft=64, width=16, height=16, fps=240))
     cam.connect()  # the first cycle's imports and frame clock
     cam.disconnect()
-    threads, fds = threading.active_count(), open_fds()
+    threads, fds = own_threads(), open_fds()
     for _ in range(1000):
         cam.connect()
         assert cam.read_latest().shape == (16, 16, 3)
         cam.disconnect()
-    assert threading.active_count() == threads and open_fds() == fds
+    assert own_threads() == threads and open_fds() == fds
     assert fake.unplug()["streams"] == 1001  # every cycle really opened the port and streamed
