@@ -3,6 +3,7 @@ episodes inferred from LeRobot's control loops, one label per episode, numbered 
 
 from __future__ import annotations
 
+import gc
 import logging
 import subprocess
 import sys
@@ -159,6 +160,29 @@ def test_a_return_home_ends_the_box_even_right_after_a_one_step_episode(tmp_path
         teleop.disconnect()
     labels = read_episodes([tmp_path / "labels.jsonl"])
     assert [(e.episode, e.steps) for e in labels] == [(0, 1), (1, steps[0])]
+
+
+def test_full_garbage_collections_run_between_episodes_not_inside_them(tmp_path):
+    """Python's automatic full collection scans the whole process (0.3-0.45 s in lerobot-rollout): connect()
+    and a return home collect and freeze what survives, so an episode's collections scan only its own
+    objects; a control step freezes nothing new; disconnect() unfreezes."""
+    robot, teleop = make(tmp_path, gap=0.75)
+    teleop.connect()
+    robot.connect()
+    try:
+        frozen = gc.get_freeze_count()
+        assert frozen > 0
+        start = {k: v for k, v in robot.get_observation().items() if k.endswith(".pos")}
+        kept = [[] for _ in range(1000)]  # tracked objects that outlive the episode
+        control_loop(robot, teleop, 0.3)
+        assert gc.get_freeze_count() <= frozen  # nothing new frozen inside the episode (some frozen ones freed)
+        robot.get_observation()
+        return_home(robot, start)
+        assert gc.get_freeze_count() > frozen + len(kept) // 2  # the return home froze what the episode kept
+    finally:
+        robot.disconnect()
+        teleop.disconnect()
+    assert gc.get_freeze_count() == 0
 
 
 def test_a_robot_reconnects_to_the_same_world_its_camera_hears(tmp_path):

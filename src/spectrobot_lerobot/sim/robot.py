@@ -23,6 +23,7 @@ Each counted box's content and fate are appended to `labels_path`.
 
 from __future__ import annotations
 
+import gc
 import logging
 import time
 from dataclasses import dataclass, field
@@ -43,6 +44,17 @@ from .world import JOINTS, World, drop_world, get_world
 
 log = logging.getLogger(__name__)
 MIN_EPISODE_STEPS = 1  # control steps (one observation, then one action) that make a box an episode
+
+
+def settle_garbage() -> None:
+    """A full garbage collection now, and what survives it frozen out of the later ones (gc.freeze), until the
+    next call. Python's automatic full collections scan every object of the process (LeRobot's, torch's, the
+    policy's, torch.compile's): 0.3-0.45 s each in lerobot-rollout here, a dozen control ticks lost whenever
+    one lands inside an episode. Called where no episode is being timed (connect, a return to the start
+    pose); unfreezing first lets this collection free what became garbage since the last one."""
+    gc.unfreeze()
+    gc.collect()
+    gc.freeze()
 
 
 @RobotConfig.register_subclass("spectrobot_sim_so101")
@@ -137,6 +149,7 @@ class SpectrobotSimSO101(Robot):
         self._connected = True
         self._reset_episodes()
         self._warn_blind_cameras()
+        settle_garbage()
 
     def _warn_blind_cameras(self) -> None:
         """A spectrobot camera whose source is not the world's sensor records a signal that ignores the box
@@ -212,6 +225,8 @@ class SpectrobotSimSO101(Robot):
         self._last_action = time.monotonic()
         if self._observed:
             self._actions += 1
+            if self._actions == 2:  # a burst: a return to the start pose, between episodes
+                settle_garbage()
         return {f"{j}.pos": float(v) for j, v in zip(JOINTS, target, strict=True)}
 
     def disconnect(self) -> None:
@@ -225,3 +240,4 @@ class SpectrobotSimSO101(Robot):
         self._connected = False
         self.world = None
         drop_world(self.config.world)
+        gc.unfreeze()  # the process goes on: its objects are collectable again
