@@ -49,7 +49,7 @@ MIN_EPISODE_STEPS = 1  # control steps (one observation, then one action) that m
 def settle_garbage() -> None:
     """A full garbage collection now, and what survives it frozen out of the later ones (gc.freeze), until the
     next call. Python's automatic full collections scan every object of the process (LeRobot's, torch's, the
-    policy's, torch.compile's): 0.3-0.45 s each in lerobot-rollout here, a dozen control ticks lost whenever
+    policy's, torch.compile's): 0.41-0.58 s each in lerobot-rollout here, a dozen control ticks lost whenever
     one lands inside an episode. Called where no episode is being timed (connect, a return to the start
     pose); unfreezing first lets this collection free what became garbage since the last one."""
     gc.unfreeze()
