@@ -163,7 +163,7 @@ def test_a_return_home_ends_the_box_even_right_after_a_one_step_episode(tmp_path
 
 
 def test_full_garbage_collections_run_between_episodes_not_inside_them(tmp_path):
-    """Python's automatic full collection scans the whole process (0.3-0.45 s in lerobot-rollout): connect()
+    """Python's automatic full collection scans the whole process (0.41-0.58 s in lerobot-rollout): connect()
     and a return home collect and freeze what survives, so an episode's collections scan only its own
     objects; a control step freezes nothing new; disconnect() unfreezes."""
     robot, teleop = make(tmp_path, gap=0.75)
