@@ -196,6 +196,8 @@ def test_a_robot_reconnects_to_the_same_world_its_camera_hears(tmp_path):
             control_loop(robot, teleop, 0.2)
             robot.disconnect()
     finally:
+        if robot.is_connected:
+            robot.disconnect()
         teleop.disconnect()
 
 

@@ -132,6 +132,7 @@ class SpectrobotSimSO101(Robot):
     def connect(self, calibrate: bool = True) -> None:
         if self._connected:
             raise DeviceAlreadyConnectedError(f"{self} is already connected")
+        settle_garbage()  # before any stream runs: a collection holds the GIL, and the camera's frames would age
         # the world first: the tactile cameras' sim_world source finds it by name
         self.world = get_world(self.config.world, self.config.seed, self.config.sample_rate, self.config.box_spread)
         self.world.reset_arm()
@@ -149,7 +150,6 @@ class SpectrobotSimSO101(Robot):
         self._connected = True
         self._reset_episodes()
         self._warn_blind_cameras()
-        settle_garbage()
 
     def _warn_blind_cameras(self) -> None:
         """A spectrobot camera whose source is not the world's sensor records a signal that ignores the box
