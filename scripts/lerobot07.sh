@@ -8,18 +8,17 @@
 source "$ROOT/scripts/overlay.sh"
 LEROBOT07_WANT="${SPECTROBOT_LEROBOT07_WANT:-lerobot>=0.7,<0.8}"
 LEROBOT07="$VENV/lerobot07"
-LEROBOT07_STAMP="$(echo "$WANT $LEROBOT07_WANT" | sha256sum | cut -d' ' -f1)"  # $WANT: env.sh's venv stamp
-if [ ! -f "$LEROBOT07/.spectrobot-installed" ] || [ "$(cat "$LEROBOT07/.spectrobot-installed")" != "$LEROBOT07_STAMP" ]; then
+LEROBOT07_STAMP="$(overlay_stamp "$LEROBOT07_WANT")"
+if ! overlay_current "$LEROBOT07" "$LEROBOT07_STAMP"; then
   rm -rf "$LEROBOT07"
   # what pip would install into the venv for LeRobot 0.7: "name==version" per distribution
   LEROBOT07_PLAN="$(pip_plan "$LEROBOT07_WANT")"
   if [[ "$LEROBOT07_PLAN" =~ ^lerobot==0\.7\.[0-9]+$ ]]; then
     echo "spectrobot: adding $LEROBOT07_PLAN beside the venv's LeRobot (an overlay for the LeRobot 0.7 tests)" >&2
-    "$VENV/bin/python" -m pip install -q --no-deps --target "$LEROBOT07" "$LEROBOT07_PLAN" 2>&1 | grep -v "is ignored" >&2 || true
-    [ -d "$LEROBOT07/lerobot" ] && echo "$LEROBOT07_STAMP" > "$LEROBOT07/.spectrobot-installed"
+    overlay_install "$LEROBOT07" "$LEROBOT07_STAMP" lerobot "$LEROBOT07_PLAN"
   else
     echo "spectrobot: no LeRobot 0.7 overlay: installing '$LEROBOT07_WANT' into this venv would install" \
       "'${LEROBOT07_PLAN:-nothing, or pip failed}', not lerobot alone; the LeRobot 0.7 tests are skipped" >&2
   fi
 fi
-if [ -f "$LEROBOT07/.spectrobot-installed" ]; then export SPECTROBOT_LEROBOT07="$LEROBOT07"; else unset SPECTROBOT_LEROBOT07; fi
+overlay_export SPECTROBOT_LEROBOT07 "$LEROBOT07"

@@ -25,7 +25,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("HF_HOME", tempfile.mkdtemp(prefix="spectrobot-hf-"))
 
 import pytest  # noqa: E402
-from system_parts import require_lerobot07  # noqa: E402
+from system_parts import require_lerobot07, with_overlay  # noqa: E402
 
 from spectrobot_lerobot.sources.base import open_sources  # noqa: E402
 
@@ -129,7 +129,7 @@ def on_lerobot07(argv: list[str], env: dict[str, str]) -> tuple[list[str], dict[
     overlay = os.environ.get("SPECTROBOT_LEROBOT07")
     if overlay is None:
         return [sys.executable, "-c", "raise SystemExit('no LeRobot 0.7 overlay')"], env
-    return argv, {**env, "PYTHONPATH": os.pathsep.join(p for p in (overlay, env.get("PYTHONPATH")) if p)}
+    return argv, with_overlay(env, overlay)
 
 
 def recipe_job(factory: pytest.TempPathFactory, jobs: dict[str, Job], version: str = "lerobot06") -> Job:

@@ -10,6 +10,7 @@ import importlib
 import importlib.util
 import os
 import shutil
+from collections.abc import Mapping
 from types import ModuleType
 from typing import NoReturn
 
@@ -52,13 +53,18 @@ DIFFUSERS = "run the tests through scripts/test.sh, which builds it (scripts/dif
 LEROBOT07 = "run the tests through scripts/test.sh, which builds it (scripts/lerobot07.sh says why it could not)"
 
 
+def with_overlay(env: Mapping[str, str], overlay: str) -> dict[str, str]:
+    """`env` with a pip --target overlay (scripts/overlay.sh) first on PYTHONPATH."""
+    return {**env, "PYTHONPATH": os.pathsep.join(p for p in (overlay, env.get("PYTHONPATH")) if p)}
+
+
 def diffusers_env() -> dict[str, str]:
     """The environment of a process that can import diffusers (LeRobot's diffusion extra): the overlay of
     scripts/diffusers.sh first on PYTHONPATH, or this one where the venv has diffusers itself; skips the current
     test (fails it with CI=true) when neither does."""
     overlay = os.environ.get("SPECTROBOT_DIFFUSERS")
     if overlay is not None:
-        return {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (overlay, os.environ.get("PYTHONPATH")) if p)}
+        return with_overlay(os.environ, overlay)
     if importlib.util.find_spec("diffusers") is None:
         missing("diffusers (SPECTROBOT_DIFFUSERS, the overlay scripts/diffusers.sh builds)", DIFFUSERS)
     return dict(os.environ)

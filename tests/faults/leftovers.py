@@ -19,10 +19,14 @@ def new_threads(before: list[str]) -> list[str]:
     return sorted((Counter(spectrobot_threads()) - Counter(before)).elements())
 
 
+def _lane_threads() -> list[threading.Thread]:
+    """The session lane's threads (tests/conftest.py): they end when their jobs do, whatever test runs then."""
+    return [t for t in threading.enumerate() if t.name.startswith("pytest-lane")]
+
+
 def own_threads() -> int:
-    """Threads of this process but the session lane's (tests/conftest.py), which end when their jobs do,
-    whatever test runs then."""
-    return sum(1 for t in threading.enumerate() if not t.name.startswith("pytest-lane"))
+    """Threads of this process but the session lane's."""
+    return threading.active_count() - len(_lane_threads())
 
 
 def open_fds() -> int:
@@ -31,7 +35,7 @@ def open_fds() -> int:
 
 def native_threads() -> int:
     """Native threads of this process (openDAQ's C++ workers included) but the session lane's."""
-    lane = {str(t.native_id) for t in threading.enumerate() if t.name.startswith("pytest-lane")}
+    lane = {str(t.native_id) for t in _lane_threads()}
     return len(set(os.listdir("/proc/self/task")) - lane)
 
 

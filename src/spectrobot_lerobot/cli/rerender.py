@@ -93,10 +93,10 @@ def _episode_frames(src: Any, episode: int, span: range, feature: str) -> list[n
     path = src.root / src.meta.get_video_file_path(episode, feature)
     offset = float(src.meta.episodes[episode][f"videos/{feature}/from_timestamp"])
     times = [offset + float(t) for t in src.hf_dataset.select(span)["timestamp"]]
+    backend = get_safe_default_video_backend()  # what LeRobotDataset picks when given none, as here
     frames = []
     for lo in range(0, len(times), DECODE_BATCH):
-        batch = decode_video_frames(path, times[lo:lo + DECODE_BATCH], src.tolerance_s,
-                                    get_safe_default_video_backend())
+        batch = decode_video_frames(path, times[lo:lo + DECODE_BATCH], src.tolerance_s, backend)
         frames += [_decoded({feature: image}, feature) for image in batch]
     return frames
 
