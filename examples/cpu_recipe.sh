@@ -6,7 +6,8 @@
 #   examples/cpu_recipe.sh [WORKDIR]                       the docs/results.md run (2-core x86 CPU)
 #   EPISODES=8 STEPS=50 EVAL_EPISODES=2 examples/cpu_recipe.sh /tmp/r   a smoke run
 # Environment: EPISODES (100), STEPS (3000), SAVE_FREQ (1000), BATCH (8), EVAL_EPISODES (40), N_FFT (512: the
-# paper's reference; 64: its short window), ROWS (64: the tactile image's frequency rows), TOP (48x64: the top
+# paper's reference; 64: its short window), ROWS (64: the tactile image's frequency rows), COLUMNS (224: its time
+# columns, the newest; 112 at n_fft 512 shows the last 1.44 s), TOP (48x64: the top
 # camera, HEIGHTxWIDTH), WORKERS (0: on 2 cores, data workers only compete with the model),
 # RESUME (false: true continues WORKDIR/train), EPISODE_S (12, seconds per demonstration), EPISODE_LENGTH
 # (360 eval steps), CAMERAS ("tactile top": the cameras the policy sees, of those the dataset records),
@@ -40,7 +41,7 @@ cd "$ROOT"
 WORK="${1:-outputs/cpu_recipe}"
 EPISODES="${EPISODES:-100}" STEPS="${STEPS:-3000}" SAVE_FREQ="${SAVE_FREQ:-1000}"
 EVAL_EPISODES="${EVAL_EPISODES:-40}" N_FFT="${N_FFT:-512}" WORKERS="${WORKERS:-0}" RESUME="${RESUME:-false}"
-BATCH="${BATCH:-8}" ROWS="${ROWS:-64}" TOP="${TOP:-48x64}"
+BATCH="${BATCH:-8}" ROWS="${ROWS:-64}" COLUMNS="${COLUMNS:-224}" TOP="${TOP:-48x64}"
 TOP_HEIGHT="${TOP%x*}" TOP_WIDTH="${TOP#*x}"
 EPISODE_S="${EPISODE_S:-12}" EPISODE_LENGTH="${EPISODE_LENGTH:-360}" HANDOVER_S="${HANDOVER_S:-0.5}"
 read -r -a TRAIN_ARGS <<< "${TRAIN_ARGS:-}"
@@ -49,7 +50,7 @@ read -r -a CONDITIONS <<< "${CONDITIONS:-tactile blank}"
 read -r -a CAMERAS <<< "${CAMERAS:-tactile top}"
 LOG_FREQ=$(( STEPS / 50 > 0 ? STEPS / 50 : 1 ))
 export HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}" HF_HOME="${HF_HOME:-$WORK/hf}"
-TACTILE="{height: $ROWS, n_fft: $N_FFT}"
+TACTILE="{height: $ROWS, width: $COLUMNS, n_fft: $N_FFT}"
 mkdir -p "$WORK"
 stage() { echo "spectrobot: $(date +%T) $*" >&2; }
 # experiment tracking off: LeRobot 0.6 names it wandb, 0.7 trackio (on by default there); read from the
@@ -98,7 +99,7 @@ ENV=(--env.type=spectrobot_shake_sort --env.top_height="$TOP_HEIGHT" --env.top_w
      --env.episode_length="$EPISODE_LENGTH")
 for CONDITION in "${CONDITIONS[@]}"; do
   SETTINGS="$TACTILE" EXTRA=()
-  [[ "$CONDITION" == blank* ]] && SETTINGS="{height: $ROWS, n_fft: $N_FFT, blank: true}"
+  [[ "$CONDITION" == blank* ]] && SETTINGS="{height: $ROWS, width: $COLUMNS, n_fft: $N_FFT, blank: true}"
   [[ "$CONDITION" == *_handover ]] && EXTRA=(--env.handover_s="$HANDOVER_S")
   stage "eval $CONDITION: $EVAL_EPISODES held-out episodes -> $WORK/eval/$CONDITION"
   lerobot-eval --policy.path="$POLICY" --policy.device=cpu "${ENV[@]}" --env.tactile="$SETTINGS" "${EXTRA[@]}" \

@@ -4,8 +4,8 @@ saliency tests analyse; `stock_loop`: examples/sim_workflow.sh, the four stock L
 LANE_JOBS of test modules), each once, as processes of their own, started when the first test begins and
 run one after the other on the second core while the tests that need none of them run; the tests that
 read them run last. Side jobs (SIDE_JOBS: the recipe's runs and two simulations, which wait for nothing in
-real time) run in a thread of their own beside both at the lowest CPU priority, on the core time the tests
-and the lane leave idle."""
+real time) run in a thread of their own beside both, at nice 19 (which Linux's autogroups make an equal
+share: Job.start)."""
 
 from __future__ import annotations
 
@@ -25,6 +25,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("HF_HOME", tempfile.mkdtemp(prefix="spectrobot-hf-"))
 
 import pytest  # noqa: E402
+from spawning import SPAWNING  # noqa: E402
 from system_parts import require_lerobot07, with_overlay  # noqa: E402
 
 from spectrobot_lerobot.sources.base import open_sources  # noqa: E402
@@ -59,7 +60,7 @@ class Job:
     env: dict[str, str]
     work: Path  # a folder of its own (the command may write there)
     timeout: float  # seconds it may run; then its group is killed
-    nice: int = 0  # its CPU priority (nice(1)): 19 runs it only on what the other processes leave idle
+    nice: int = 0  # nice(1) for its processes: where the kernel has no autogroups, 19 leaves the tests the CPU
     process: subprocess.Popen | None = None
     returncode: int | None = None
     done: threading.Event = field(default_factory=threading.Event)
@@ -74,8 +75,12 @@ class Job:
         return self.work.parent / f"{self.work.name}.stderr"
 
     def start(self) -> None:
-        with self.stdout_path.open("w") as out, self.stderr_path.open("w") as err:
+        with SPAWNING, self.stdout_path.open("w") as out, self.stderr_path.open("w") as err:
             argv = ["nice", "-n", str(self.nice), *self.argv] if self.nice else self.argv
+            # a session of its own, which stop() kills whole. With the kernel's autogroups (Linux's default;
+            # sched_autogroup_enabled=1 here) a session is a scheduling group with an equal share of the CPU
+            # whatever its nice value: a lane job keeps real time beside the tests, and `nice` only orders the
+            # job's own processes (docs/development.md: a niced side job in this session starved instead)
             self.process = subprocess.Popen(argv, env=self.env, stdout=out, stderr=err,
                                             stdin=subprocess.DEVNULL, start_new_session=True)
 
@@ -180,7 +185,8 @@ def stock_loop_job(factory: pytest.TempPathFactory, jobs: dict[str, Job], versio
 # the tests that read none of the jobs leave a core idle about a third of the time (they wait for servers,
 # sound, pseudo-terminals; measured: 1.55 of 2 cores busy), and that is the time the side takes. Only jobs
 # that wait for nothing in real time belong there (a starved lerobot-record would miss its frames); they are
-# read last.
+# read last. With autogroups (Linux's default) the nice value does not lower a job's share against the tests
+# (Job.start); measured, that is the faster order here: the side's ~300 CPU-s chain then ends before the tests.
 FIXTURE_JOBS = {"recipe": recipe_job, "recipe_saliency": recipe_saliency_job, "stock_loop": stock_loop_job,
                 "stock_loop_lerobot07": partial(stock_loop_job, version="lerobot07"),
                 "recipe_lerobot07": partial(recipe_job, version="lerobot07")}

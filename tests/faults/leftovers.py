@@ -7,6 +7,8 @@ import threading
 import time
 from collections import Counter
 
+from spawning import SPAWNING
+
 from spectrobot_lerobot.sources import open_sources
 
 
@@ -30,7 +32,9 @@ def own_threads() -> int:
 
 
 def open_fds() -> int:
-    return len(os.listdir("/proc/self/fd"))
+    """This process's fds, never counted while a lane job starts (its files and pipes are open for that moment)."""
+    with SPAWNING:
+        return len(os.listdir("/proc/self/fd"))
 
 
 def native_threads() -> int:

@@ -132,8 +132,8 @@ CONNECT_ROWS = [
                (0.0, 0.3)),
     ConnectRow("port held by another program", (), SourceConnectionError,
                PORT + r": cannot open the serial port \(.*Could not exclusively lock port .*\); another program holds "
-               r"the port \(a serial monitor, spectrobot-view, another recording\); close it first", (0.0, 0.3),
-               hold_port=True),
+               r"the port \(a serial monitor, spectrobot-view, another recording\); close it first", (0.5, 1.0),
+               hold_port=True),  # teensy.BUSY_GRACE_S: a lock held only while a process starts is waited out
     ConnectRow("port silent", ("--silent",), SourceConnectionError,
                PORT + r": no answer to HELLO within 2 s: the port is open but the device sends nothing; is it a "
                r"Teensy running firmware/teensy41_ads8688", (2.0, 2.7)),

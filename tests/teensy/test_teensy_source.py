@@ -6,9 +6,11 @@ goes wrong (every fault, with its exact outcome) is the fault matrix, tests/faul
 
 from __future__ import annotations
 
+import concurrent.futures
 import re
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -180,6 +182,33 @@ def test_an_open_port_is_not_probed_from_outside(fake: FakeDevice):
         assert source.stats["crc_errors"] == 0
     finally:
         release_source(source)
+
+
+def test_a_port_locked_for_a_moment_is_not_called_busy(fake: FakeDevice):
+    """A process forked while we had the port (a subprocess starting) holds its lock until it execs: briefly.
+    Here another process holds the lock until connect has been trying for 0.1 s; connect waits it out (a port
+    held for good: the fault matrix)."""
+    fake.plug()
+    code = ("import serial, sys; s = serial.Serial(sys.argv[1], exclusive=True); print('held', flush=True); "
+            "sys.stdin.readline()")
+    holder = subprocess.Popen([sys.executable, "-c", code, fake.port], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline() == "held\n"
+        with concurrent.futures.ThreadPoolExecutor(1) as pool:
+            connecting = pool.submit(open_teensy, spec(fake.port))
+            time.sleep(0.1)
+            assert not connecting.done()  # still waiting for the lock
+            holder.stdin.write("go\n")
+            holder.stdin.flush()
+            source = connecting.result(timeout=10)
+        try:
+            assert_exact(collect(source.subscribe(0, {"range": 10.24}), 2_000), 0, BIPOLAR_10V)
+        finally:
+            release_source(source)
+    finally:
+        holder.kill()
+        holder.wait()
 
 
 def test_replies_that_answer_no_pending_command_are_ignored():

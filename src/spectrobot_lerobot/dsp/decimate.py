@@ -18,7 +18,6 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-from scipy.signal import firwin, kaiserord
 
 STOPBAND_DB = 80.0
 PASSBAND = 0.9  # of the new Nyquist frequency: the band shown undistorted
@@ -45,6 +44,8 @@ def kaiser_lowpass(cutoff: float, width: float, fs: float = 2.0, stopband_db: fl
     taps : ndarray, shape (numtaps,)
         An odd number of taps (a whole-sample delay), DC gain 1 before any normalisation.
     """
+    from scipy.signal import firwin, kaiserord  # here: scipy.signal costs ~1 CPU-s to import (spectrogram.py)
+
     numtaps, beta = kaiserord(stopband_db, width / (fs / 2))
     return firwin(numtaps | 1, cutoff, window=("kaiser", beta), fs=fs)
 

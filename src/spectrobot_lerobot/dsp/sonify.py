@@ -12,7 +12,6 @@ from __future__ import annotations
 from fractions import Fraction
 
 import numpy as np
-from scipy import signal
 
 from .decimate import kaiser_lowpass
 
@@ -177,6 +176,8 @@ class Sonifier:
 
     def __init__(self, rate_in: float, rate_out: float, band: tuple[float, float], shift_hz: float = 0.0,
                  gain_db: float = 0.0, divide: int = 1) -> None:
+        from scipy import signal  # here: importing scipy.signal costs ~1 CPU-s (dsp/spectrogram.py)
+
         self.rate_in, self.rate_out = float(rate_in), float(rate_out)
         low, high = band
         self.shift = float(shift_hz)
@@ -200,6 +201,7 @@ class Sonifier:
             edge = min(top, 0.9 * (rate / 2.0) / self.decimation)
             self._antialias = signal.ellip(ANTIALIAS_ORDER, 0.1, STOPBAND_DB, edge, fs=rate, output="sos")
         self._resampler = resampler_for(rate / self.decimation, self.rate_out, top)
+        self._sosfilt = signal.sosfilt
         self.clipped = 0
         self.nonfinite = 0  # NaN/inf input samples, played as silence
         self.reset()
@@ -216,7 +218,7 @@ class Sonifier:
     def _filter(self, name: str, sos: np.ndarray | None, x: np.ndarray) -> np.ndarray:
         if sos is None:
             return x
-        y, self._zi[name] = signal.sosfilt(sos, x, zi=self._zi[name])
+        y, self._zi[name] = self._sosfilt(sos, x, zi=self._zi[name])
         return y
 
     def process(self, x: np.ndarray) -> np.ndarray:

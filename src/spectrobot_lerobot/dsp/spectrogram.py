@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.signal import get_window
 
 from ..checks import is_finite_number, is_whole_number, number_problem
 from ..limits import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
@@ -88,6 +87,8 @@ class SpectrogramSettings:
 
     @cached_property
     def window_values(self) -> np.ndarray:
+        from scipy.signal import get_window  # here: importing scipy.signal costs ~1 CPU-s in every LeRobot process
+
         spec = ("tukey", self.tukey_alpha) if self.window == "tukey" else "hann"
         return get_window(spec, self.n_fft)  # periodic, as scipy.signal.spectrogram uses it
 

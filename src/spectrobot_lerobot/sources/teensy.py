@@ -64,6 +64,7 @@ HANDSHAKE_TIMEOUT_S = 2.0  # HELLO: a Teensy just plugged in may still be starti
 COMMAND_TIMEOUT_S = 0.5  # every other command: the device answers within 100 ms
 FREEZE_TIMEOUT_S = 1.0  # streaming, no frame for this long (or 5 frame periods): the device froze
 PROBE_TIMEOUT_S = 0.5
+BUSY_GRACE_S = 0.5  # a port locked by a process that is only being started (see _open_port)
 PJRC_USB_VID = 0x16C0  # Teensy boards; find() probes only these (and SPECTROBOT_TEENSY_PORTS)
 PORTS_ENV = "SPECTROBOT_TEENSY_PORTS"
 INSTALL_HINT = "pip install 'lerobot_camera_spectrobot[teensy]'"
@@ -149,6 +150,20 @@ def _open_error(port: str, exc: BaseException) -> SourceConnectionError:
     return SourceConnectionError(f"teensy {port!r}: cannot open the serial port ({exc}); {why}")
 
 
+def _open_port(serial: Any, port: str) -> Any:
+    """The port, opened with its exclusive lock. A process forked while this one had the port open (any
+    subprocess being started, a DataLoader worker) holds a copy of the locked fd until it execs or exits: a
+    lock still held after BUSY_GRACE_S is another program on the port, one held for less is not."""
+    deadline = time.monotonic() + BUSY_GRACE_S
+    while True:
+        try:
+            return serial.Serial(port, 115200, timeout=0, write_timeout=1.0, exclusive=True)
+        except (serial.SerialException, OSError) as exc:
+            if getattr(exc, "errno", None) not in (errno.EAGAIN, errno.EWOULDBLOCK) or time.monotonic() > deadline:
+                raise
+            time.sleep(0.02)
+
+
 class _Link:
     """One open port plus its decoder: commands with tokens, frames out. I/O failures raise _LinkGone."""
 
@@ -158,7 +173,7 @@ class _Link:
         try:
             # exclusive: a second process on the port (a probe, a viewer) would steal bytes from the stream;
             # timeout 0: read() never blocks, wait() (which wake() ends) does the waiting
-            self.serial = serial.Serial(port, 115200, timeout=0, write_timeout=1.0, exclusive=True)
+            self.serial = _open_port(serial, port)
         except (serial.SerialException, OSError, ValueError) as exc:
             raise _open_error(port, exc) from exc
         self.decoder = tp.FrameDecoder()
