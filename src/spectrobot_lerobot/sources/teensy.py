@@ -140,7 +140,7 @@ class _LinkGone(Exception):
 def _open_error(port: str, exc: BaseException) -> SourceConnectionError:
     """What opening the port failed on, in words that say what to do."""
     code = getattr(exc, "errno", None)
-    if code in (errno.EAGAIN, errno.EWOULDBLOCK):
+    if _held_elsewhere(exc):
         why = ("another program holds the port (a serial monitor, spectrobot-view, another recording); "
                "close it first")
     elif code in (errno.EACCES, errno.EPERM):
@@ -148,6 +148,11 @@ def _open_error(port: str, exc: BaseException) -> SourceConnectionError:
     else:
         why = "is the Teensy plugged in? `spectrobot-find` lists the ports that answer"
     return SourceConnectionError(f"teensy {port!r}: cannot open the serial port ({exc}); {why}")
+
+
+def _held_elsewhere(exc: BaseException) -> bool:
+    """Whether opening failed on the port's exclusive lock (another process holds it)."""
+    return getattr(exc, "errno", None) in (errno.EAGAIN, errno.EWOULDBLOCK)
 
 
 def _open_port(serial: Any, port: str) -> Any:
@@ -159,7 +164,7 @@ def _open_port(serial: Any, port: str) -> Any:
         try:
             return serial.Serial(port, 115200, timeout=0, write_timeout=1.0, exclusive=True)
         except (serial.SerialException, OSError) as exc:
-            if getattr(exc, "errno", None) not in (errno.EAGAIN, errno.EWOULDBLOCK) or time.monotonic() > deadline:
+            if not _held_elsewhere(exc) or time.monotonic() > deadline:
                 raise
             time.sleep(0.02)
 
