@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 import scipy.signal
@@ -231,3 +234,13 @@ def test_the_image_comes_with_its_time_axis(n):
     assert times.shape == (64,) and np.all(np.diff(times) == pytest.approx(128 / fs))
     np.testing.assert_allclose(times[64 - psd.shape[1]:], shown)  # the drawn columns: spectrogram_psd's axis
     assert (times[:64 - psd.shape[1]] <= 0).all() and not image[:, :64 - psd.shape[1]].any()  # before the start
+
+
+def test_scipy_signal_is_imported_by_an_engine_not_by_the_package():
+    """Importing scipy.signal costs ~1 CPU-s: not in every process that loads the plugin, and not inside a
+    camera's first frame either (its deadline is ~1 s): the engine's construction pays it."""
+    code = ("import sys\nimport lerobot_camera_spectrobot\nfrom spectrobot_lerobot.dsp import SpectrogramSettings, "
+            "StreamingSpectrogram\nbefore = 'scipy.signal' in sys.modules\nStreamingSpectrogram(SpectrogramSettings())"
+            "\nprint(before, 'scipy.signal' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.split() == ["False", "True"], out.stdout + out.stderr

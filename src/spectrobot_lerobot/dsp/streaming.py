@@ -23,6 +23,7 @@ class StreamingSpectrogram:
         self.settings = settings
         self.channels = channels
         self._imager = ColumnImager(settings)
+        _ = settings.density_scale  # now: its window imports scipy.signal (~1 s), which must not delay a first frame
         self.reset()
 
     def reset(self) -> None:
