@@ -207,6 +207,40 @@ def test_a_slow_disk_costs_counted_samples_never_memory(tmp_path, monkeypatch, c
     assert len(behind) == 1 and len(totals) == 1  # logged once while recording, the count once at the end
 
 
+def test_a_first_read_larger_than_the_bound_does_not_make_the_next_reads_drop(tmp_path, monkeypatch):
+    """A connect's first read (the history backfill and what came while the camera connected: 5.6 s of a
+    simulated world in a loaded lerobot-record) is not the writer falling behind: the bound counts from after
+    it, per channel, so the reads that follow are kept until QUEUE_S of them wait, and then dropped as ever."""
+    import threading
+
+    from spectrobot_lerobot import sidecar
+
+    real_add, release = sidecar._ChannelWriter.add, threading.Event()
+
+    def held_add(self, blocks):  # the writer is busy with the backfill until the test has offered its reads
+        release.wait(10)
+        real_add(self, blocks)
+
+    monkeypatch.setattr(sidecar._ChannelWriter, "add", held_add)
+    rec = sidecar.RawRecorder(tmp_path, "cam", SpectrobotCameraConfig(), [sidecar.RawChannel("ch0", "g", 20_000.0)],
+                              queue_s=0.5)  # the bound: 10,000 samples
+    try:
+        rec.blocks(0, blocks_of(0, 20))  # 2 s in one read: four times the bound
+        for block in blocks_of(40_000, 10, size=1_000):  # then the bound's worth, read by read
+            rec.blocks(0, [block])
+        assert rec.dropped_samples == 0
+        for block in blocks_of(50_000, 3, size=1_000):  # beyond it: the writer is behind now
+            rec.blocks(0, [block])
+        assert rec.dropped_samples == 3_000
+    finally:
+        release.set()
+        rec.close()
+    (session,) = read_sessions(tmp_path)
+    x, first = session.samples(0)
+    assert first == 0 and len(x) == 50_000 and not np.isnan(x).any()  # every kept sample, at its index
+    assert writer_gaps(session.folder) == [(50_000, 3_000, "writer")]  # and the dropped ones listed
+
+
 def test_a_dead_writer_makes_the_next_read_raise_naming_the_cause_and_the_folder(tmp_path, monkeypatch):
     from spectrobot_lerobot import sidecar
 

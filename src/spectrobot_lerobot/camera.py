@@ -97,6 +97,9 @@ class SpectrobotCamera(Camera):
         super().__init__(config)
         self.config = config
         self.spectrogram = config.spectrogram_settings()
+        # the window now, not in connect(): it imports scipy.signal (~1 CPU-s, 2-3 s in a loaded process), and
+        # a subscription fills while connect() waits, so its first read (and the sidecar's) grows by that much
+        _ = self.spectrogram.density_scale
         self._source_cls = config.source.source_class()
         self.spec = config.source.spec()
         self.channels = config.channel_list

@@ -21,11 +21,11 @@ alone (no need for this package):
                                  (read, async_read, read_latest): LeRobot stores these in its dataset
 
 A writer thread (one per connection) appends: the camera's tick only queues references to the blocks it
-read, so streaming costs the control loop a queue put. The queue holds at most `QUEUE_S` of data; a disk
-slower than that loses counted samples, never the camera's memory, and a writer that fails makes the
-camera's next read raise. Chunks are written every `FLUSH_S` (to a temporary
-name, then renamed: a killed process leaves only whole chunks) and the csv files are flushed then, so a
-killed recording loses at most the last `FLUSH_S` plus what was queued.
+read, so streaming costs the control loop a queue put. The queue holds at most `QUEUE_S` of data beyond
+each channel's first read (a connect's backfill, any size); a disk slower than that loses counted samples,
+never the camera's memory, and a writer that fails makes the camera's next read raise. Chunks are written
+every `FLUSH_S` (to a temporary name, then renamed: a killed process leaves only whole chunks) and the csv
+files are flushed then, so a killed recording loses at most the last `FLUSH_S` plus what was queued.
 """
 
 from __future__ import annotations
@@ -112,8 +112,9 @@ class RawRecorder:
         self._queue_s = queue_s
         self._max_samples = max(1, int(queue_s * sum(c.sample_rate for c in channels)))
         self._max_rows = max(1000, int(queue_s * 1000))  # frame/delivery rows: a few per frame period
-        self._queued_samples = 0
+        self._queued_samples = 0  # samples queued, less each channel's first read (see blocks())
         self._queued_rows = 0
+        self._started: set[int] = set()  # the channels whose first read was queued
         self._open_drops: dict[int, _DropRun] = {}
         self.dropped_samples = 0  # samples the writer could not keep (each in gaps.csv, cause "writer")
         self.dropped_rows = 0  # frame/delivery rows it could not keep
@@ -136,11 +137,18 @@ class RawRecorder:
             return
         n = sum(len(b.data) for b in blocks)
         with self._lock:
-            # an empty queue takes any one read (a connect's history backfill can exceed the bound)
-            if self.error is None and (not self._queued_samples or self._queued_samples + n <= self._max_samples):
-                self._queued_samples += n
+            # A channel's first read is a connect's history backfill plus what came while the camera connected
+            # (a simulated world's seconds since it started): any size, and not counted against the bound, as
+            # the writer has not been behind yet; counted, it made the next reads drop until the writer's first
+            # flush (a loaded lerobot-record lost 0.47 s of a 5.6 s backfill). An empty queue takes any one read.
+            first = channel not in self._started
+            if self.error is None and (first or not self._queued_samples
+                                       or self._queued_samples + n <= self._max_samples):
+                self._started.add(channel)
+                counted = 0 if first else n
+                self._queued_samples += counted
                 self._open_drops.pop(channel, None)
-                self._queue.put(("blocks", (channel, blocks, n)))
+                self._queue.put(("blocks", (channel, blocks, n, counted)))
                 return
             first_drop = self.dropped_samples == 0
             self.dropped_samples += n
@@ -224,10 +232,10 @@ class RawRecorder:
     def _write(self, item: tuple[str, Any]) -> None:
         kind, payload = item
         if kind == "blocks":
-            channel, blocks, n = payload
+            channel, blocks, _, counted = payload
             self._channels[channel].add(blocks)
             with self._lock:
-                self._queued_samples -= n
+                self._queued_samples -= counted
         elif kind == "dropped":
             with self._lock:
                 payload.closed = True
@@ -242,9 +250,9 @@ class RawRecorder:
         """At an aborted close: what is still queued is counted as dropped (its gaps still listed)."""
         kind, payload = item
         if kind == "blocks":
-            channel, blocks, n = payload
+            channel, blocks, n, counted = payload
             with self._lock:
-                self._queued_samples -= n
+                self._queued_samples -= counted
                 self.dropped_samples += n
             self._channels[channel].dropped(blocks[0].first_index, blocks[-1].end_index - blocks[0].first_index)
         elif kind == "dropped":
@@ -266,7 +274,7 @@ class RawRecorder:
             kind, payload = item
             with self._lock:
                 if kind == "blocks":
-                    self._queued_samples -= payload[2]
+                    self._queued_samples -= payload[3]
                     self.dropped_samples += payload[2]
                 elif kind in ("frame", "delivery"):
                     self._queued_rows -= 1
