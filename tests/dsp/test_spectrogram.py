@@ -239,14 +239,17 @@ def test_the_image_comes_with_its_time_axis(n):
 def test_scipy_signal_is_imported_by_a_camera_or_an_engine_not_by_the_package():
     """Importing scipy.signal costs ~1 CPU-s: not in every process that loads the plugin, and not inside a
     camera's connect() either (a subscription fills while it waits; the first frame's deadline is ~1 s): the
-    camera's construction pays it, as an engine's does where no camera is made (spectrobot-render)."""
-    code = ("import sys\nimport lerobot_camera_spectrobot\nfrom spectrobot_lerobot import SpectrobotCamera, "
-            "SpectrobotCameraConfig\nfrom spectrobot_lerobot.dsp import SpectrogramSettings, StreamingSpectrogram\n"
-            "before = 'scipy.signal' in sys.modules\n"
-            "SpectrobotCamera(SpectrobotCameraConfig()) if sys.argv[1] == 'camera' else "
-            "StreamingSpectrogram(SpectrogramSettings())\nprint(before, 'scipy.signal' in sys.modules)")
-    runs = {what: subprocess.Popen([sys.executable, "-c", code, what], stdout=subprocess.PIPE,
-                                   stderr=subprocess.PIPE, text=True) for what in ("camera", "engine")}
+    camera's construction pays it, as an engine's does where no camera is made (spectrobot-render). Two fresh
+    processes: the plugin as LeRobot loads it, then a camera; the DSP alone (no LeRobot), then an engine."""
+    made = {"camera": "import lerobot_camera_spectrobot\nfrom spectrobot_lerobot import SpectrobotCamera, "
+                      "SpectrobotCameraConfig\nbefore = 'scipy.signal' in sys.modules\n"
+                      "SpectrobotCamera(SpectrobotCameraConfig())",
+            "engine": "from spectrobot_lerobot.dsp import SpectrogramSettings, StreamingSpectrogram\n"
+                      "before = 'scipy.signal' in sys.modules\nStreamingSpectrogram(SpectrogramSettings())"}
+    runs = {what: subprocess.Popen([sys.executable, "-c", f"import sys\n{code}\n"
+                                    "print(before, 'scipy.signal' in sys.modules)"],
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            for what, code in made.items()}
     for what, run in runs.items():
         out, err = run.communicate(timeout=120)
         assert run.returncode == 0 and out.split() == ["False", "True"], f"{what}: {out}{err}"
