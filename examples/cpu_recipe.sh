@@ -5,11 +5,11 @@
 # virtual environment as scripts/demo.sh does.
 #   examples/cpu_recipe.sh [WORKDIR]                       the docs/results.md run (2-core x86 CPU)
 #   EPISODES=8 STEPS=50 EVAL_EPISODES=2 examples/cpu_recipe.sh /tmp/r   a smoke run
-# Environment: EPISODES (100), STEPS (3000), SAVE_FREQ (1000), BATCH (8), EVAL_EPISODES (40), N_FFT (512: the
-# paper's reference; 64: its short window), ROWS (64: the tactile image's frequency rows), COLUMNS (224: its time
-# columns, the newest; 112 at n_fft 512 shows the last 1.44 s), TOP (48x64: the top
-# camera, HEIGHTxWIDTH), WORKERS (0: on 2 cores, data workers only compete with the model),
-# RESUME (false: true continues WORKDIR/train), EPISODE_S (12, seconds per demonstration), EPISODE_LENGTH
+# Environment: EPISODES (100), JOBS (2: spectrobot-sim-dataset's worker processes), STEPS (3000), SAVE_FREQ
+# (1000), BATCH (8), EVAL_EPISODES (40), N_FFT (512: the paper's reference; 64: its short window), ROWS (64:
+# the tactile image's frequency rows), COLUMNS (224: its time columns, the newest; 112 at n_fft 512 shows the
+# last 1.44 s), TOP (48x64: the top camera, HEIGHTxWIDTH), WORKERS (0: on 2 cores, data workers only compete
+# with the model), RESUME (false: true continues WORKDIR/train), EPISODE_S (12, seconds per demonstration), EPISODE_LENGTH
 # (360 eval steps), CAMERAS ("tactile top": the cameras the policy sees, of those the dataset records),
 # TRAIN_ARGS (more lerobot-train arguments; later ones win), EVAL_ARGS (more lerobot-eval arguments, e.g.
 # --policy.n_action_steps=1 --policy.temporal_ensemble_coeff=0.01), CONDITIONS ("tactile blank"; add
@@ -39,7 +39,7 @@ set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/../scripts/env.sh"
 cd "$ROOT"
 WORK="${1:-outputs/cpu_recipe}"
-EPISODES="${EPISODES:-100}" STEPS="${STEPS:-3000}" SAVE_FREQ="${SAVE_FREQ:-1000}"
+EPISODES="${EPISODES:-100}" JOBS="${JOBS:-2}" STEPS="${STEPS:-3000}" SAVE_FREQ="${SAVE_FREQ:-1000}"
 EVAL_EPISODES="${EVAL_EPISODES:-40}" N_FFT="${N_FFT:-512}" WORKERS="${WORKERS:-0}" RESUME="${RESUME:-false}"
 BATCH="${BATCH:-8}" ROWS="${ROWS:-64}" COLUMNS="${COLUMNS:-224}" TOP="${TOP:-48x64}"
 TOP_HEIGHT="${TOP%x*}" TOP_WIDTH="${TOP#*x}"
@@ -62,8 +62,8 @@ TRACKING_OFF=--trackio.enable=false
 # 1. expert demonstrations, written in simulated time (the same features lerobot-record writes)
 stage "LeRobot $LEROBOT_VERSION; dataset: $EPISODES episodes -> $WORK/dataset"
 [ -f "$WORK/dataset/meta/info.json" ] || \
-  spectrobot-sim-dataset --root="$WORK/dataset" --episodes="$EPISODES" --episode_time_s="$EPISODE_S" --camera="$TACTILE" \
-    --box_spread=0 --top_height="$TOP_HEIGHT" --top_width="$TOP_WIDTH" --progress=false
+  spectrobot-sim-dataset --root="$WORK/dataset" --episodes="$EPISODES" --jobs="$JOBS" --episode_time_s="$EPISODE_S" \
+    --camera="$TACTILE" --box_spread=0 --top_height="$TOP_HEIGHT" --top_width="$TOP_WIDTH" --progress=false
 
 # 2. a reduced ACT, on the joint positions and the cameras named in CAMERAS (shapes as recorded)
 FEATURES="$(python - "$WORK/dataset/meta/info.json" "${CAMERAS[@]}" <<'PY'

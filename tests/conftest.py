@@ -139,7 +139,9 @@ def on_lerobot07(argv: list[str], env: dict[str, str]) -> tuple[list[str], dict[
 
 def recipe_job(factory: pytest.TempPathFactory, jobs: dict[str, Job], version: str = "lerobot06") -> Job:
     work = factory.mktemp(f"cpu_recipe_{version}")
-    env = lane_env(work, EPISODES="4", EPISODE_S="4", STEPS="40", SAVE_FREQ="40", BATCH="4",
+    # JOBS=1: each worker process of spectrobot-sim-dataset imports LeRobot (~7 CPU-s) to write 2 episodes of
+    # 4 s here; tests/cli/test_sim_dataset.py runs it with 2 jobs
+    env = lane_env(work, EPISODES="4", JOBS="1", EPISODE_S="4", STEPS="40", SAVE_FREQ="40", BATCH="4",
                    EVAL_EPISODES="3", EPISODE_LENGTH="30", WORKERS="0", TRAIN_ARGS=TINY_ACT)
     argv = ["bash", str(EXAMPLES / "cpu_recipe.sh"), str(work)]
     if version == "lerobot07":
