@@ -6,6 +6,9 @@
 2. The control loop: `lerobot-rollout` of the policy on `spectrobot_sim_so101` for `--episodes` episodes
    of `--episode_s`. Each control step records one frame, so the achieved rate is the episode's length in
    the dataset lerobot-rollout writes, over `--episode_s`. Floor: >= 99 % of fps in every episode.
+   The rollout runs through benchmarks/timed_rollout.py (the console script's main(), each chunk an ACT
+   policy computes timed in that process): chunk inference where it runs, beside the cameras and the
+   simulated world on the same cores, the first chunk (compile, warm-up) left out. Floor: as in 1.
 
 Run: .venv/bin/python benchmarks/bench_realtime.py POLICY_DIR DATASET_ROOT --work outputs/rt
      [--tactile "{height: 64, n_fft: 512}"] [--top 48x64] [--episodes 2] [--episode_s 12] [--threads N] [--compile]
@@ -66,12 +69,15 @@ def inference_ms(policy_dir: Path, root: Path, frames: int, compile_: bool, chan
 
 
 def rollout_rates(policy_dir: Path, work: Path, tactile: str, top: tuple[int, int], episodes: int,
-                  episode_s: float, fps: int, threads: int | None, compile_: bool, extra: list[str]) -> list[float]:
-    labels = work / "rollout" / "spectrobot_episodes.jsonl"
+                  episode_s: float, fps: int, threads: int | None, compile_: bool, extra: list[str]
+                  ) -> tuple[list[float], list[float]]:
+    """Each episode's achieved rate (Hz), and the time (ms) of each chunk the policy computed in the rollout."""
+    labels, chunk_times = work / "rollout" / "spectrobot_episodes.jsonl", work / "chunk_times.txt"
     for old in (work / "rollout", work / "rollout_dataset"):
         shutil.rmtree(old, ignore_errors=True)
+    chunk_times.unlink(missing_ok=True)
     command = [
-        str(Path(sys.executable).with_name("lerobot-rollout")), "--strategy.type=episodic",
+        sys.executable, str(Path(__file__).with_name("timed_rollout.py")), str(chunk_times), "--strategy.type=episodic",
         "--robot.type=spectrobot_sim_so101",
         f"--robot.cameras={{tactile: {{type: spectrobot, source: {{type: sim_world}}, {tactile.strip('{} ')}}}}}",
         "--robot.box_spread=0", f"--robot.top_height={top[0]}", f"--robot.top_width={top[1]}",
@@ -90,7 +96,7 @@ def rollout_rates(policy_dir: Path, work: Path, tactile: str, top: tuple[int, in
     if code != 0:
         raise SystemExit(f"lerobot-rollout failed (exit {code}); its output: {log}")
     lengths = LeRobotDatasetMetadata("local/rollout_realtime", root=work / "rollout_dataset").episodes["length"]
-    return [int(n) / episode_s for n in lengths]
+    return [int(n) / episode_s for n in lengths], [float(t) for t in chunk_times.read_text().split()]
 
 
 def main() -> int:
@@ -146,8 +152,17 @@ def main() -> int:
         failures.append("chunk inference is not under one tick")
 
     warmup = 1 if args.compile else 0
-    rates = rollout_rates(args.policy, args.work, args.tactile, top, args.episodes + warmup, args.episode_s,
-                          args.fps, args.threads, args.compile, args.rollout_arg)
+    rates, chunks = rollout_rates(args.policy, args.work, args.tactile, top, args.episodes + warmup, args.episode_s,
+                                  args.fps, args.threads, args.compile, args.rollout_arg)
+    chunks = chunks[1:]  # the first compiles (--compile) or warms up the allocator and the kernels
+    if chunks:
+        median, p99 = statistics.median(chunks), float(np.percentile(chunks, 99))
+        print(f"chunk inference inside lerobot-rollout, {len(chunks)} chunks (the first left out): median "
+              f"{median:.1f} ms, p99 {p99:.1f} ms, max {max(chunks):.1f} ms (without the pre- and postprocessor)")
+    else:
+        print("chunk inference inside lerobot-rollout: no chunk timed (benchmarks/timed_rollout.py times ACT only)")
+    if not (chunks and median < tick_ms and p99 < tick_ms):
+        failures.append("chunk inference inside lerobot-rollout is not under one tick")
     if warmup and rates:
         print(f"lerobot-rollout, warm-up episode (torch.compile in its first policy tick): "
               f"{rates[0]:.2f} Hz, left out")
