@@ -25,6 +25,6 @@ def test_the_timer_times_each_computed_chunk_and_changes_no_action():
         with chunk_timer([]) as times:
             actions = [timed.select_action(batch(1)) for _ in range(7)]
     assert len(times) == 3 and all(t > 0 for t in times)
-    for a, b in zip(actions, expected, strict=True):
-        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    for a, b in zip(actions, expected, strict=True):  # two forward passes: float32's tolerance, not bits (issue 21)
+        torch.testing.assert_close(a, b)
     assert ACTPolicy.select_action is untouched
