@@ -5,7 +5,8 @@ LANE_JOBS of test modules), each once, as processes of their own, started when t
 run one after the other on the second core while the tests that need none of them run; the tests that
 read them run last. Side jobs (SIDE_JOBS: the recipe's runs and two simulations, which wait for nothing in
 real time) run in a thread of their own beside both, at nice 19 (which Linux's autogroups make an equal
-share: Job.start)."""
+share: Job.start). The tests that mostly wait in real time (servers, sound, pseudo-terminals) run in a second
+pytest process beside all of it (tests/streams.py)."""
 
 from __future__ import annotations
 
@@ -29,6 +30,8 @@ from spawning import SPAWNING  # noqa: E402
 from system_parts import require_lerobot07, with_overlay  # noqa: E402
 
 from spectrobot_lerobot.sources.base import open_sources  # noqa: E402
+
+pytest_plugins = ["streams"]  # the tests that wait in real time run in a second pytest process
 
 
 @pytest.fixture(autouse=True)
@@ -192,9 +195,11 @@ def stock_loop_job(factory: pytest.TempPathFactory, jobs: dict[str, Job], versio
 FIXTURE_JOBS = {"recipe": recipe_job, "recipe_saliency": recipe_saliency_job, "stock_loop": stock_loop_job,
                 "stock_loop_lerobot07": partial(stock_loop_job, version="lerobot07"),
                 "recipe_lerobot07": partial(recipe_job, version="lerobot07")}
-# the recipe's runs (their recordings are spectrobot-sim-dataset's, their rollouts lerobot-eval's) and two
-# modules' simulations; the jobs that record in real time (lerobot-record, the live display) stay in the lane
-SIDE_JOBS = ("probe_runs", "control_rate_counts", "recipe", "recipe_saliency", "recipe_lerobot07")
+# the recipe's runs (their recordings are spectrobot-sim-dataset's, their rollouts lerobot-eval's), two
+# modules' simulations, a simulated dataset and the render script's refusals; the jobs that record in real time
+# (lerobot-record, the live display) stay in the lane. Lane and side take about as long (the summary says).
+SIDE_JOBS = ("probe_runs", "control_rate_counts", "sim_dataset_2_jobs", "render_script[empty WAV]",
+             "render_script[--fps=0]", "recipe", "recipe_saliency", "recipe_lerobot07")
 
 
 def _module_jobs(items: list[pytest.Item]) -> dict[str, tuple[object, str]]:
