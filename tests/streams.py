@@ -32,8 +32,7 @@ TIMEOUT_S = 1200  # the second process's tests have their own timeouts; this onl
 
 
 def waits(item: pytest.Item) -> bool:
-    path = item.nodeid.split("::")[0]
-    return any(path.startswith(prefix) for prefix in WAITING)
+    return item.nodeid.split("::")[0].startswith(tuple(WAITING))
 
 
 @dataclass
@@ -74,6 +73,17 @@ class Second:
 
 
 _SECOND: list[Second] = []
+
+
+def pytest_ignore_collect(collection_path: Path, config: pytest.Config) -> bool | None:
+    """The second process does not import the test modules it would not run (~5 CPU-s of imports)."""
+    if os.environ.get(ROLE) != "waiting" or not collection_path.is_file():
+        return None
+    try:
+        path = collection_path.relative_to(config.rootpath).as_posix()
+    except ValueError:
+        return None
+    return None if path.startswith(tuple(WAITING)) else True
 
 
 # after -k and -m selected (pytest_collection_modifyitems), and before tests/conftest.py's lane (trylast) orders

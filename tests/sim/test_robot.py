@@ -60,8 +60,11 @@ def test_robot_with_expert_records_a_live_tactile_stream(tmp_path):
     teleop.connect()
     t0 = time.perf_counter()
     robot.connect()
+    connect_s = time.perf_counter() - t0
     try:
-        assert time.perf_counter() - t0 < 2.0  # the world's idle history is made, not waited for
+        # the world's idle history is made, not waited for: connect takes less than the 2.88 s it shows (a
+        # fixed bound in seconds failed beside a CPU burner: 2.15 s)
+        assert connect_s < robot.cameras["tactile"].spectrogram.seconds
         assert isinstance(robot.cameras["tactile"], SpectrobotCamera)
         assert open_sources() == {("sim_world", "default"): 1}  # the camera hears the robot's world
         assert set(robot.observation_features) == {*robot.action_features, "top", "tactile"}
