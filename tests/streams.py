@@ -2,8 +2,9 @@
 real time (openDAQ servers, sound servers, pseudo-terminals, paced loops: WAITING) go to a second pytest
 process, started when the collection ends, so that their waits overlap the other tests instead of adding to
 them. Both processes parse the same command line and select the same tests; each keeps its part. The second
-one's report is printed at the end of the first one's, its failures fail the session, and an interrupted
-session kills it. SPECTROBOT_TEST_STREAMS=1 keeps everything in one process.
+one's report is printed at the end of the first one's, its failures fail the session, and an interrupted or
+killed session takes it along; with --junitxml=F it writes F's stem + .second.xml. SPECTROBOT_TEST_STREAMS=1
+keeps everything in one process.
 
 What is in WAITING is also what must not run twice at once: every test that starts an openDAQ server (fixed
 ports; mDNS answers inside the namespace), and every sound-card test."""
@@ -28,6 +29,7 @@ WAITING = ["tests/opendaq/", "tests/faults/test_faults_opendaq.py", "tests/sound
            "tests/faults/test_faults_listen.py", "tests/faults/test_faults_teensy.py",
            "tests/sim/test_robot_lerobot07.py", "tests/test_camera.py", "tests/sim/test_env.py"]
 ROLE = "SPECTROBOT_TEST_STREAM"  # "waiting" in the second process
+PARENT = "SPECTROBOT_TEST_STREAM_PARENT"  # the first process's pid, in the second
 TIMEOUT_S = 1200  # the second process's tests have their own timeouts; this only bounds a hung interpreter
 
 
@@ -75,6 +77,18 @@ class Second:
 _SECOND: list[Second] = []
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """The second process dies with the first (a session killed outright leaves no orphan behind): Linux's
+    PR_SET_PDEATHSIG, and a first process already gone ends it at once."""
+    if os.environ.get(ROLE) != "waiting" or PARENT not in os.environ:
+        return
+    import ctypes
+
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    if os.getppid() != int(os.environ[PARENT]):
+        os._exit(1)
+
+
 def pytest_ignore_collect(collection_path: Path, config: pytest.Config) -> bool | None:
     """The second process does not import the test modules it would not run (~5 CPU-s of imports)."""
     if os.environ.get(ROLE) != "waiting" or not collection_path.is_file():
@@ -102,8 +116,11 @@ def pytest_collection_finish(session: pytest.Session) -> None:
         return
     items[:] = [item for item in items if not waits(item)]
     fd, name = tempfile.mkstemp(prefix="spectrobot-second-stream-", suffix=".log")
-    env = {**os.environ, ROLE: "waiting", "COLUMNS": str(shutil.get_terminal_size().columns)}
-    process = subprocess.Popen([sys.executable, "-m", "pytest", *config.invocation_params.args],
+    env = {**os.environ, ROLE: "waiting", PARENT: str(os.getpid()), "COLUMNS": str(shutil.get_terminal_size().columns)}
+    args = list(config.invocation_params.args)
+    if getattr(config.option, "xmlpath", None):  # a JUnit file of its own beside this one's (the last option wins)
+        args.append(f"--junitxml={Path(config.option.xmlpath).with_suffix('.second.xml')}")
+    process = subprocess.Popen([sys.executable, "-m", "pytest", *args],
                                cwd=config.invocation_params.dir, env=env, stdin=subprocess.DEVNULL, stdout=fd,
                                stderr=subprocess.STDOUT, start_new_session=True)  # its own autogroup: a fair share
     os.close(fd)

@@ -34,7 +34,7 @@ def test_fail():
     assert os.environ.get("WAITING_FAILS") != "1"
 
 def test_sleeps():
-    if os.environ.get("INTERRUPT") == "1":
+    if os.environ.get("INTERRUPT") == "1" or os.environ.get("HOLD") == "1":
         pathlib.Path("pids", "sleeping").write_text(str(os.getpid()))
         time.sleep(30)
         pathlib.Path("pids", "woke").write_text("")  # a second process left to run to its end
@@ -49,6 +49,8 @@ def test_other():
         while not pathlib.Path("pids", "sleeping").exists():
             time.sleep(0.05)
         raise KeyboardInterrupt
+    if os.environ.get("HOLD") == "1":
+        time.sleep(30)
 """
 
 
@@ -85,8 +87,11 @@ def test_the_waiting_tests_run_in_a_second_process_whose_failure_fails_the_sessi
 
 
 def test_both_processes_select_with_the_same_command_line(project: Path):
-    done = pytest_in(project, "-k", "pass or other")
+    done = pytest_in(project, "-k", "pass or other", "--junitxml=report.xml")
     assert done.returncode == 0, done.stdout
+    # each process its own JUnit file: the second's would be overwritten by the first's
+    assert 'name="test_other"' in (project / "report.xml").read_text()
+    assert 'name="test_pass"' in (project / "report.second.xml").read_text()
     assert "1 tests that wait in real time" in done.stdout
     assert done.stdout.strip().splitlines()[-1].startswith(
         "spectrobot: and the second pytest process passed (exit 0): 1 passed, 2 deselected")
@@ -102,17 +107,42 @@ def test_one_process_when_turned_off_or_nothing_else_runs(project: Path, args: t
         assert pid(project, "waiting") == pid(project, "other")
 
 
+def gone_within_a_second(pid: int) -> bool:
+    """Ended: no such process, or a zombie (an orphan's is reaped by init, whenever init gets to it)."""
+    deadline = time.monotonic() + 1.0
+    while time.monotonic() < deadline:
+        try:
+            if Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z":
+                return True
+        except FileNotFoundError:
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_a_session_killed_outright_takes_the_second_process_with_it(project: Path):
+    environ = {k: v for k, v in os.environ.items() if k not in ("SPECTROBOT_TEST_STREAM", "SPECTROBOT_TEST_STREAMS")}
+    first = subprocess.Popen([sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-q"], cwd=project,
+                             env=environ | {"HOLD": "1"}, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        sleeping = project / "pids" / "sleeping"
+        deadline = time.monotonic() + 60
+        while not sleeping.exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        first.kill()
+    finally:
+        first.wait()
+    second = pid(project, "sleeping")
+    if not gone_within_a_second(second):
+        os.kill(second, 9)
+        pytest.fail(f"the second pytest process (pid {second}) outlived its killed session")
+
+
 def test_an_interrupted_session_kills_the_second_process(project: Path):
     done = pytest_in(project, INTERRUPT="1")
     assert done.returncode == pytest.ExitCode.INTERRUPTED, done.stdout
     sleeping = pid(project, "sleeping")
     assert not (project / "pids" / "woke").exists()  # killed, not waited for
-    deadline = time.monotonic() + 1.0
-    while time.monotonic() < deadline:
-        try:
-            os.kill(sleeping, 0)
-        except ProcessLookupError:
-            return
-        time.sleep(0.05)
-    os.kill(sleeping, 9)
-    pytest.fail(f"the second pytest process (pid {sleeping}) outlived its interrupted session")
+    if not gone_within_a_second(sleeping):
+        os.kill(sleeping, 9)
+        pytest.fail(f"the second pytest process (pid {sleeping}) outlived its interrupted session")
