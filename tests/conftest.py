@@ -3,10 +3,10 @@ runs (`recipe`: examples/cpu_recipe.sh shortened, whose trained policy the learn
 saliency tests analyse; `stock_loop`: examples/sim_workflow.sh, the four stock LeRobot scripts; and the
 LANE_JOBS of test modules), each once, as processes of their own, started when the first test begins and
 run one after the other on the second core while the tests that need none of them run; the tests that
-read them run last. Side jobs (SIDE_JOBS: the recipe's runs and two simulations, which wait for nothing in
-real time) run in a thread of their own beside both, at nice 19 (which Linux's autogroups make an equal
-share: Job.start). The tests that mostly wait in real time (servers, sound, pseudo-terminals) run in a second
-pytest process beside all of it (tests/streams.py)."""
+read them run last. Side jobs (SIDE_JOBS: the jobs that wait for nothing in real time: the recipe's runs,
+simulations, the render script's refusals) run in a thread of their own beside both, at nice 19 (which
+Linux's autogroups make an equal share: Job.start). The tests that mostly wait in real time (servers, sound,
+pseudo-terminals) run in a second pytest process beside all of it (tests/streams.py)."""
 
 from __future__ import annotations
 

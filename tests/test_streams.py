@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+from streams import ROLE
 
 TESTS = Path(__file__).parent
 
@@ -65,10 +66,14 @@ def project(tmp_path: Path) -> Path:
     return tmp_path
 
 
+def outer_env(**env: str) -> dict[str, str]:
+    """This environment without the streams' own variables (this test may run in either process), plus `env`."""
+    return {k: v for k, v in os.environ.items() if k not in (ROLE, "SPECTROBOT_TEST_STREAMS")} | env
+
+
 def pytest_in(project: Path, *args: str, **env: str) -> subprocess.CompletedProcess[str]:
-    environ = {k: v for k, v in os.environ.items() if k not in ("SPECTROBOT_TEST_STREAM", "SPECTROBOT_TEST_STREAMS")}
     return subprocess.run([sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-q", *args], cwd=project,
-                          env=environ | env, capture_output=True, text=True, timeout=120)
+                          env=outer_env(**env), capture_output=True, text=True, timeout=120)
 
 
 def pid(project: Path, name: str) -> int:
@@ -121,9 +126,8 @@ def gone_within_a_second(pid: int) -> bool:
 
 
 def test_a_session_killed_outright_takes_the_second_process_with_it(project: Path):
-    environ = {k: v for k, v in os.environ.items() if k not in ("SPECTROBOT_TEST_STREAM", "SPECTROBOT_TEST_STREAMS")}
     first = subprocess.Popen([sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-q"], cwd=project,
-                             env=environ | {"HOLD": "1"}, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                             env=outer_env(HOLD="1"), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         sleeping = project / "pids" / "sleeping"
         deadline = time.monotonic() + 60
