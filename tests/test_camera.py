@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import re
 import threading
 import time
 from dataclasses import dataclass
@@ -245,8 +246,12 @@ def test_without_a_past_connect_waits_for_a_full_history_and_says_so(caplog):
             t0 = time.perf_counter()
             cam.connect()
             waited = time.perf_counter() - t0
-        assert 0.55 < waited < 1.5
-        assert "waiting 0.6 s for a full 0.63 s image history" in caplog.text
+        said = re.search(r"waiting (\d\.\d) s for a full 0\.63 s image history", caplog.text)
+        assert said, caplog.text
+        # what was still missing when connect() began to wait: the whole 0.63 s less what arrived before
+        # (a few columns more on a loaded host), and connect() waited that long
+        assert 0.3 <= float(said[1]) <= 0.6
+        assert float(said[1]) - 0.05 < waited < 1.5
         assert (cam.read_latest()[:, :, 0].max(axis=0) > 0).all()
         cam.disconnect()
         t0 = time.perf_counter()

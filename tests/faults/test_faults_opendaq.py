@@ -445,13 +445,16 @@ def test_a_kept_device_seen_up_just_before_its_server_died_fails_as_a_connection
         server: OpenDAQServer, clean: Leftovers, monkeypatch: pytest.MonkeyPatch) -> None:
     # the race of a loaded host: the pool checks the kept device (still Connected), the server dies, and the
     # rate write meets the dead link; that is a lost connection, not a refused setting
-    from spectrobot_lerobot.sources import opendaq_pool
+    from spectrobot_lerobot.sources import opendaq, opendaq_pool
 
     cam = camera(server.connection)
     cam.connect()
     cam.disconnect()
     server.kill()
-    monkeypatch.setattr(opendaq_pool, "device_connected", lambda device: True)  # the pool's check only
+    # the device's status still says Connected, for the pool's check and for the source's after the failed
+    # write (on a loaded host it lags behind the kill: stop 35's run saw "refused GlobalSampleRate")
+    monkeypatch.setattr(opendaq_pool, "device_connected", lambda device: True)
+    monkeypatch.setattr(opendaq, "device_connected", lambda device: True)
     start = time.monotonic()
     with pytest.raises(SourceConnectionError) as caught:
         cam.connect()

@@ -41,6 +41,7 @@ from .opendaq_pool import (
     close_device,
     close_idle_devices,
     device_connected,
+    kept_devices,
     open_device,
     sdk,
     shared_instance,
@@ -193,15 +194,19 @@ class OpenDAQSource(Source):
     def _connect(self) -> None:
         device_properties = dict(self.spec.options.get("device_properties") or ())
         for fresh in (False, True):
+            kept = not fresh and self.connection in kept_devices()
             self._device = self._open_device()
             try:
                 self._apply_device_properties(device_properties)
                 self._write_rate(device_properties)
                 return
-            except SourceConfigError:
-                # a kept idle device whose server went away since it was checked: the write met a dead
-                # link, not a refusal; drop it and connect afresh, which then says what is wrong
-                stale = not fresh and not device_connected(self._device)
+            except SourceConfigError as exc:
+                # A kept device whose server went away after the pool checked it meets a dead link, not a
+                # refusal: drop it and connect afresh, where a dead server fails to open and a real refusal
+                # is refused again. Its status may still say Connected (it lags on a loaded host), so a
+                # write the kept device refused counts as a dead link too.
+                refused = isinstance(exc, props.WriteRefusedError)
+                stale = not fresh and (not device_connected(self._device) or (kept and refused))
                 self._disconnect()
                 if not stale:
                     raise

@@ -113,6 +113,11 @@ def coerce(prop: Any, value: Any, what: str) -> Any:
     return number
 
 
+class WriteRefusedError(SourceConfigError):
+    """The device answered a checked write with an error: a refusal, or, on a link that died under the
+    write, a lost connection (the SDK says which only in its text)."""
+
+
 def apply(obj: Any, values: Mapping[str, Any], what: str, owner: str) -> None:
     """Check every name and value first, then write them (nothing is written if one is wrong)."""
     checked = []
@@ -123,7 +128,7 @@ def apply(obj: Any, values: Mapping[str, Any], what: str, owner: str) -> None:
         try:
             holder.set_property_value(prop.name, value)
         except RuntimeError as exc:
-            raise SourceConfigError(f"{what}: {owner} refused {prop.name}={value!r}: {exc}") from None
+            raise WriteRefusedError(f"{what}: {owner} refused {prop.name}={value!r}: {exc}") from None
 
 
 def number_in_label(label: str) -> float | None:
