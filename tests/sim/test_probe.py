@@ -16,8 +16,8 @@ import bench_tactile_probe as probe  # noqa: E402
 
 from spectrobot_lerobot.sim.world import CLASSES  # noqa: E402
 
-PER_CLASS = 8
-pytestmark = pytest.mark.slow  # 32 simulated episodes
+PER_CLASS = 6  # 5 folds need 5 per class; at 6 the long window scores 1.0, the short <= 0.29, the top 0.125
+pytestmark = pytest.mark.slow  # 24 simulated episodes
 
 
 def make_runs(work: Path) -> None:
