@@ -44,8 +44,8 @@ def no_leaked_sources():
 
 TINY_ACT = ("--policy.dim_model=64 --policy.dim_feedforward=128 --policy.n_encoder_layers=1 "
             "--policy.n_decoder_layers=1 --policy.n_vae_encoder_layers=1 --policy.chunk_size=10 "
-            "--policy.n_action_steps=10 --policy.optimizer_lr=1e-3 --policy.optimizer_lr_backbone=1e-3 --log_freq=2 "
-            # the recipe trains without the VAE; the guard keeps it, so its loss (L1 + KL) halves in 20 steps
+            "--policy.n_action_steps=10 --policy.optimizer_lr=1e-3 --policy.optimizer_lr_backbone=1e-3 --log_freq=1 "
+            # the recipe trains without the VAE; the guard keeps it: its loss (L1 + KL) fell 68.7 -> 6.2 in 10 steps
             "--policy.use_vae=true")
 
 
@@ -144,7 +144,7 @@ def recipe_job(factory: pytest.TempPathFactory, jobs: dict[str, Job], version: s
     work = factory.mktemp(f"cpu_recipe_{version}")
     # JOBS=1: each worker process of spectrobot-sim-dataset imports LeRobot (~7 CPU-s) to write 2 episodes of
     # 4 s here; tests/cli/test_sim_dataset.py runs it with 2 jobs
-    env = lane_env(work, EPISODES="4", JOBS="1", EPISODE_S="4", STEPS="20", SAVE_FREQ="20", BATCH="4",
+    env = lane_env(work, EPISODES="4", JOBS="1", EPISODE_S="4", STEPS="10", SAVE_FREQ="10", BATCH="4",
                    EVAL_EPISODES="3", EPISODE_LENGTH="30", WORKERS="0", TRAIN_ARGS=TINY_ACT)
     argv = ["bash", str(EXAMPLES / "cpu_recipe.sh"), str(work)]
     if version == "lerobot07":
@@ -339,7 +339,7 @@ def lane(_lane: dict[str, Job]) -> dict[str, Job]:
 @dataclass(frozen=True)
 class Recipe:
     """A finished run of examples/cpu_recipe.sh: 4 demonstrations of 4 s (tactile 64 x 224, n_fft 512; top
-    camera 48 x 64), a tiny ACT on the joints and both images (the recipe's CAMERAS) trained 20 steps
+    camera 48 x 64), a tiny ACT on the joints and both images (the recipe's CAMERAS) trained 10 steps
     of batch 4, 3 held-out eval episodes tactile and 3 blanked, the report."""
 
     work: Path

@@ -1,5 +1,5 @@
 """spectrobot-saliency end to end on the session's trained policy (tests/conftest.py `recipe`: the CPU
-recipe shortened, a tiny ACT trained 20 steps by the stock lerobot-train on 4 generated demonstrations):
+recipe shortened, a tiny ACT trained 10 steps by the stock lerobot-train on 4 generated demonstrations):
 analysed twice (the same numbers: the tool promises it), with its attention; a stock diffusion policy
 (occlusion only); bad settings refused with the setting named."""
 

@@ -1,5 +1,5 @@
 """A fast guard for the learning recipe of docs/results.md: examples/cpu_recipe.sh itself, shortened (4
-demonstrations, a tiny ACT trained 20 steps of batch 4 whose loss must go down, 3 eval episodes with the tactile
+demonstrations, a tiny ACT trained 10 steps of batch 4 whose loss must go down, 3 eval episodes with the tactile
 image and 3 blanked), and the eval's per-episode labels, spectrobot-report and eval_info.json agreeing
 episode by episode. All stock console scripts, on the venv's LeRobot 0.6.1 and again on LeRobot 0.7.x
 (scripts/lerobot07.sh's overlay). The runs are the session's `recipe` and `recipe_lerobot07`
