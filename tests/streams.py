@@ -24,10 +24,15 @@ from pathlib import Path
 
 import pytest
 
-#: node id prefixes (relative to the rootdir) of the tests that run in the second process
+#: node id prefixes (relative to the rootdir) of the tests that run in the second process: those that wait for
+#: servers, sound, pseudo-terminals and paced loops, then (stop 35: the first process was the session's longest
+#: stream, the second ended ~220 s before it) the live simulated robot, the Teensy source, the camera faults,
+#: spectrobot-view's X server and the discovery runs, which mostly wait too (~100 s of the first's 504 s)
 WAITING = ["tests/opendaq/", "tests/faults/test_faults_opendaq.py", "tests/soundcard/",
            "tests/faults/test_faults_listen.py", "tests/faults/test_faults_teensy.py",
-           "tests/sim/test_robot_lerobot07.py", "tests/test_camera.py", "tests/sim/test_env.py"]
+           "tests/sim/test_robot_lerobot07.py", "tests/test_camera.py", "tests/sim/test_env.py",
+           "tests/sim/test_robot.py", "tests/teensy/test_teensy_source.py", "tests/faults/test_faults_camera.py",
+           "tests/cli/test_view.py", "tests/test_discovery.py"]
 ROLE = "SPECTROBOT_TEST_STREAM"  # "waiting" in the second process
 PARENT = "SPECTROBOT_TEST_STREAM_PARENT"  # the first process's pid, in the second
 TIMEOUT_S = 1200  # the second process's tests have their own timeouts; this only bounds a hung interpreter

@@ -89,8 +89,13 @@ def test_the_sim_world_source_is_kept_too(tmp_path):
         drop_world("sidecar-test")
     (session,) = read_sessions(tmp_path)
     x, first = session.samples(0)
-    assert first == 0 and len(x) >= cam.spectrogram.history and not np.isnan(x).any()
-    assert session.channels[0].name == "gripper" and world.synth.index >= len(x)
+    # from the camera's first sample on, no gap: the source's reader keeps the world in step with the wall
+    # clock from connect() on, and what it makes before the camera subscribes reaches no one (102 samples
+    # once, on a loaded host), so the first kept sample is the first the camera had, not always 0
+    assert len(x) >= cam.spectrogram.history and not np.isnan(x).any()
+    shown = [f["newest_index_0"] for f in session.frames]  # each frame's newest sample: all of them kept
+    assert first <= shown[0] + 1 - cam.spectrogram.history and shown[-1] < first + len(x) <= world.synth.index
+    assert session.channels[0].name == "gripper"
 
 
 KILLED = textwrap.dedent("""
