@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # The whole stock LeRobot loop on the simulated shake-sort world, with LeRobot's own console scripts:
 # lerobot-record -> lerobot-train (ACT) -> lerobot-rollout -> lerobot-eval. No hardware, no LeRobot change.
-#   examples/sim_workflow.sh [WORKDIR]          (defaults: a real-size run, 40 episodes, 100k steps)
+#   examples/sim_workflow.sh [WORKDIR]          (defaults: outputs/sim, a real-size run: the README's commands)
 #   EPISODES=2 STEPS=3 ROLLOUT_EPISODES=1 EVAL_EPISODES=1 examples/sim_workflow.sh /tmp/w   (a smoke run)
 # Run it with the project's venv on PATH (scripts/env.sh does that) and offline: HF_HUB_OFFLINE=1.
 set -euo pipefail
-WORK="${1:-outputs/sim_workflow}"
+WORK="${1:-outputs/sim}"
 EPISODES="${EPISODES:-40}" STEPS="${STEPS:-100000}" BATCH="${BATCH:-8}"
 ROLLOUT_EPISODES="${ROLLOUT_EPISODES:-4}" ROLLOUT_S="${ROLLOUT_S:-13}"
 EVAL_EPISODES="${EVAL_EPISODES:-20}" EVAL_STEPS="${EVAL_STEPS:-420}"

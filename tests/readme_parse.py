@@ -27,7 +27,7 @@ TOOLS = {"spectrobot-listen": ("listen", "ListenConfig"), "spectrobot-view": ("v
          "spectrobot-calibrate": ("calibrate", "CalibrateConfig"), "spectrobot-render": ("render", "RenderConfig"),
          "spectrobot-rerender": ("rerender", "RerenderConfig"), "spectrobot-find": ("find", "FindConfig"),
          "spectrobot-sim-dataset": ("sim_dataset", "SimDatasetConfig"),
-         "spectrobot-saliency": ("saliency", "SaliencyConfig")}
+         "spectrobot-saliency": ("saliency", "SaliencyConfig"), "spectrobot-report": ("report", "ReportConfig")}
 
 
 def lerobot_config(tool: str):

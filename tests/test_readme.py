@@ -162,6 +162,72 @@ def test_parse_blocks_parse_with_each_tools_own_parser(block: Block):
         readme_parse.parse(argv[0], argv[1:])
 
 
+SIM_WORKFLOW = ROOT / "examples" / "sim_workflow.sh"
+STOCK = ("lerobot-record", "lerobot-train", "lerobot-rollout", "lerobot-eval")
+#: what examples/sim_workflow.sh adds to the README's commands, as the README says: sizes and tracking for a CPU
+#: ($TRACKING_OFF: --wandb.enable=false or --trackio.enable=false, by the LeRobot version, which the script reads)
+SCRIPT_ONLY = {"lerobot-train": {"--batch_size", "--save_freq", "--num_workers", "$TRACKING_OFF"}}
+
+
+def script_commands(path: Path) -> list[list[str]]:
+    """The stock commands of a bash script, each as argv with its variables at their defaults (`X="${X:-v}"`,
+    plain `X="..."`, arrays `X=(...)` spliced where `"${X[@]}"` stands; one a command sets stays `$X`), `$1`
+    absent (the default)."""
+    text = path.read_text().replace("\\\n", " ")
+    values: dict[str, list[str]] = {}
+    for name, default in re.findall(r'(\w+)="\$\{(?:\1|1):-([^}]*)\}"', text):
+        values[name] = [default]
+    for name, value in re.findall(r'^(\w+)="([^"$]*(?:\$\w+[^"$]*)*)"\s*$', text, re.M):
+        values.setdefault(name, [value])
+    for name, items in re.findall(r"^(\w+)=\(([^)]*)\)", text, re.M):
+        values[name] = shlex.split(items)
+
+    def expand(word: str) -> list[str]:
+        if re.fullmatch(r"\$\{\w+\[@\]\}", word):
+            return values[word[2:-4]]
+        if re.fullmatch(r"\$\w+", word) and word[1:] not in values:
+            return [word]  # set by a command the script runs: kept as its name
+        return [re.sub(r"\$\{?(\w+)\}?", lambda m: " ".join(expand(values[m[1]][0])), word)]
+
+    found = []
+    for line in text.splitlines():
+        if line.split(" ", 1)[0] in STOCK:
+            found.append([w for word in shlex.split(line, comments=True) for w in expand(word)])
+    return found
+
+
+def options(argv: list[str]) -> dict[str, str]:
+    """--name=value options of a command, with a --config_path file's settings written out as options."""
+    found: dict[str, str] = {}
+    for arg in argv[1:]:
+        name, _, value = arg.partition("=")
+        if name == "--config_path":
+            def flat(prefix: str, tree: object) -> None:
+                if isinstance(tree, dict):
+                    for key, sub in tree.items():
+                        flat(f"{prefix}.{key}" if prefix else key, sub)
+                else:
+                    found[f"--{prefix}"] = str(tree)
+            flat("", yaml.safe_load((ROOT / value).read_text()))
+        else:
+            found[name] = value
+    return found
+
+
+def test_the_readmes_stock_loop_is_what_examples_sim_workflow_runs():
+    # the README's loop is parsed by each tool's parser (a parse block), and run through the script, on both
+    # LeRobot versions (tests/e2e/test_stock_loop.py): the two hold the same commands with the same values
+    block = next(b for b in ALL if b.file == "README.md" and "sim_workflow.sh runs these" in b.reason)
+    readme = [argv for argv in commands(block.text) if argv[0] in STOCK]
+    script = script_commands(SIM_WORKFLOW)
+    assert [a[0] for a in readme] == [a[0] for a in script] == list(STOCK)
+    for ours, theirs in zip(readme, script, strict=True):
+        extra = SCRIPT_ONLY.get(ours[0], set())
+        got = {k: v for k, v in options(theirs).items() if k not in extra}
+        assert options(ours) == got, ours[0]
+        assert set(options(theirs)) - set(got) <= extra
+
+
 RUN = [b for b in ALL if b.mode == "run"]
 
 

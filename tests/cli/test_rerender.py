@@ -1,13 +1,13 @@
 """Record once, render many: a stock lerobot-record run with the raw sidecar, re-rendered to each of the
 paper's four conditions; the alignment verified by reproducing the recorded frames; a mismatched sidecar
-refused, naming the episode. The recordings are made by the installed lerobot-record in the session's lane
+refused, naming the episode. The recordings are made by lerobot-record's entry point in the session's lane
 (tests/conftest.py); spectrobot-rerender runs in this process (its main()), and as the installed script in
 one test (what that process prints on stderr)."""
 
 from __future__ import annotations
 
+import json
 import re
-import shlex
 import shutil
 from pathlib import Path
 
@@ -29,10 +29,10 @@ CONDITIONS = {  # the paper's four, all made from one 200 kS/s recording
 
 def record(root: Path, raw: Path, name: str, seed: int = 0, rate: int = 200_000, camera: str = "n_fft: 4096"
            ) -> list[str]:
-    """The argv of a stock lerobot-record run of 2 episodes with the raw sidecar."""
+    """The arguments of a stock lerobot-record run of 2 episodes with the raw sidecar."""
     cameras = (f"{{tactile: {{type: spectrobot, source: {{type: sim_world, sample_rate: {rate}}}, {camera}, "
                f"raw_dir: {raw}}}}}")
-    return [str(BIN / "lerobot-record"), "--robot.type=spectrobot_sim_so101", f"--robot.sample_rate={rate}",
+    return ["--robot.type=spectrobot_sim_so101", f"--robot.sample_rate={rate}",
             f"--robot.seed={seed}", f"--robot.cameras={cameras}", "--teleop.type=spectrobot_sim_expert",
             f"--dataset.repo_id=local/{name}", f"--dataset.root={root / name}", "--dataset.push_to_hub=false",
             "--dataset.single_task=t", "--dataset.num_episodes=2", "--dataset.episode_time_s=2",
@@ -41,13 +41,23 @@ def record(root: Path, raw: Path, name: str, seed: int = 0, rate: int = 200_000,
             "--dataset.rgb_encoder.pix_fmt=yuvj444p"]
 
 
+# lerobot-record's entry point (what the console script calls), once per recording, in one process: a process
+# of its own per recording would import torch and LeRobot again (~9 CPU-s each) for no other difference
+RECORD_EACH = """import json, sys
+from lerobot.scripts.lerobot_record import main
+for args in json.loads(sys.argv[1]):
+    sys.argv = ["lerobot-record", *args]
+    main()
+"""
+
+
 def _recordings(work: Path) -> dict:
-    """The three recordings this module re-renders, each by the installed lerobot-record, one after the other
-    in the session's lane (tests/conftest.py): `rec`, another of seed 5, and an all-black one at 20 kS/s (a dB
-    window far above the signal)."""
+    """The three recordings this module re-renders, by lerobot-record's entry point, one after the other in one
+    process in the session's lane (tests/conftest.py): `rec`, another of seed 5, and an all-black one at 20 kS/s
+    (a dB window far above the signal)."""
     runs = [record(work, work / "raw", "rec"), record(work, work / "other_raw", "other", seed=5),
             record(work, work / "black_raw", "black", rate=20_000, camera="n_fft: 512, db_min: 200, db_max: 210")]
-    return {"argv": ["bash", "-c", "set -e\n" + "\n".join(shlex.join(argv) for argv in runs)], "timeout": 600}
+    return {"argv": [str(BIN / "python"), "-c", RECORD_EACH, json.dumps(runs)], "timeout": 600}
 
 
 LANE_JOBS = {"rerender_recordings": _recordings}

@@ -19,6 +19,7 @@ from cli.conftest import run_in_process
 from spectrobot_lerobot.episodes import read_episodes
 
 SCRIPT = Path(__file__).parents[2] / "examples" / "sim_workflow.sh"
+RESET_FRAMES = 31  # the script's --dataset.reset_time_s=1 at 30 fps, and the step that ends it
 
 
 @dataclass(frozen=True)
@@ -60,10 +61,17 @@ def test_record_writes_tactile_video_and_labels(run: Run):
     assert tactile["dtype"] == "video" and tactile["shape"] == [224, 224, 3] and info["fps"] == 30
     assert tactile["info"]["video.fps"] == 30
     assert info["features"]["observation.state"]["shape"] == [6]
-    assert info["total_episodes"] == run.episodes and info["total_frames"] > 275 * run.episodes
+    assert info["total_episodes"] == run.episodes
     labels = read_episodes([workdir / "record_labels.jsonl"])
     assert [e.episode for e in labels] == list(range(run.episodes)) and all(e.success for e in labels)  # sorted
     ds = LeRobotDataset("local/shake_sort", root=root)
+    # every control step of an episode is a frame, whatever rate a busy host let the loop keep (13 s at 30 fps
+    # is 390; LeRobot's loop records fewer when it runs slow, 17-28 Hz beside the suite): the robot counts the
+    # steps on each box, which go on through the reset (1 s) that follows every episode but the last
+    lengths = [int(n) for n in ds.meta.episodes["length"]]
+    reset = [RESET_FRAMES] * (run.episodes - 1) + [0]
+    assert all(n <= e.steps <= n + r for n, e, r in zip(lengths, labels, reset, strict=True)), (lengths, labels)
+    assert min(lengths) > 100 and sum(lengths) == info["total_frames"]  # the loop ran through each episode
     frame = ds[int(ds.meta.episodes["dataset_to_index"][0]) - 30]["observation.images.tactile"].numpy()
     grey = np.round(frame * 255)
     assert np.allclose(grey[0], grey[1], atol=3) and grey.max() > 60 and (grey[0].max(axis=0) > 0).all()

@@ -16,6 +16,7 @@ import traceback
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass, field
+from itertools import pairwise
 from typing import Any
 
 import pytest
@@ -252,7 +253,7 @@ class Monitor:
         in samples) over all blocks. A clock restarted out of phase leaves a fractional gap: the index takes
         the nearest whole number."""
         by_index, worst = 0, 0.0
-        for a, b in zip(self.blocks, self.blocks[1:], strict=False):
+        for a, b in pairwise(self.blocks):
             gap = b.first_index - a.end_index
             by_index += gap
             worst = max(worst, abs(gap - ((b.device_time - a.device_time) * RATE - len(a.data))))
@@ -368,7 +369,7 @@ def test_a_stalled_consumer_loses_exactly_what_its_buffer_dropped(server: OpenDA
         assert sum(len(b.data) for b in blocks) <= 0.25 * RATE
         # the drop is one index gap of exactly the dropped count; the device and the camera lost nothing
         assert blocks[0].first_index - end == stalled.dropped_samples
-        assert all(b.first_index == a.end_index for a, b in zip(blocks, blocks[1:], strict=False))
+        assert all(b.first_index == a.end_index for a, b in pairwise(blocks))
         assert source.lost_samples() == 0 and cam.frame_info.lost_samples == lost
         source.unsubscribe(stalled)
     finally:

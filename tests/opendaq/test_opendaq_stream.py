@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from itertools import pairwise
 
 import numpy as np
 import pytest
@@ -118,7 +119,7 @@ def test_indices_follow_the_ticks_and_a_gap_is_counted(fresh_server):
         assert contiguous(blocks)
         fresh_server.command("gap 1234")
         blocks += collect(sub, 0.5)  # the gap may fall between the two collections
-        jumps = [b.first_index - a.end_index for a, b in zip(blocks, blocks[1:], strict=False)]
+        jumps = [b.first_index - a.end_index for a, b in pairwise(blocks)]
         assert sorted(j for j in jumps if j) == [1234]
         assert source.lost_samples() == 1234
         # device time is the tick clock: one sample period per index step
@@ -198,4 +199,4 @@ def safe_collect(sub, seconds: float) -> list:
 
 
 def contiguous(blocks) -> bool:
-    return bool(blocks) and all(b.first_index == a.end_index for a, b in zip(blocks, blocks[1:], strict=False))
+    return bool(blocks) and all(b.first_index == a.end_index for a, b in pairwise(blocks))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import time
+from itertools import pairwise
 
 import numpy as np
 import pytest
@@ -129,7 +130,7 @@ def test_a_file_pcm_reaches_the_subscriber_sample_exact_at_its_index(alsa: AlsaH
             np.testing.assert_array_equal(block.data[:end - block.first_index],
                                           samples[block.first_index:end, 1].astype(np.float64))
             compared += end - block.first_index
-    gaps = sum(b.first_index - a.end_index for a, b in zip(blocks, blocks[1:], strict=False))
+    gaps = sum(b.first_index - a.end_index for a, b in pairwise(blocks))
     assert compared > rate  # more than a second of the file, sample for sample
     assert gaps <= stats["dropped_samples"] + sub.dropped_samples  # every gap was counted
     assert stats["lost_samples"] == stats["dropped_samples"] and stats["overflows"] == 0

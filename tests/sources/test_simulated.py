@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from itertools import pairwise
 
 import numpy as np
 import pytest
@@ -51,7 +52,7 @@ def test_paced_source_delivers_real_time_and_contiguous_blocks():
     finally:
         release_source(src)
     assert blocks[-1].end_index <= due  # real time, never ahead (unpaced, it would be far ahead)
-    assert all(a.end_index == b.first_index for a, b in zip(blocks, blocks[1:], strict=False))
+    assert all(a.end_index == b.first_index for a, b in pairwise(blocks))
     first = blocks[0]
     np.testing.assert_array_equal(first.data, SimulatedSignal(1, 20_000).generate(3, first.first_index,
                                                                                    len(first.data)))
@@ -69,7 +70,7 @@ def test_unpaced_source_waits_for_a_slow_consumer_instead_of_dropping():
     finally:
         release_source(src)
     assert sub.dropped_samples == 0
-    assert all(a.end_index == b.first_index for a, b in zip(got, got[1:], strict=False))
+    assert all(a.end_index == b.first_index for a, b in pairwise(got))
     assert sum(len(b.data) for b in got) >= 5 * SimulatedSource.block
 
 

@@ -64,30 +64,36 @@ class Rattle:
         material, count = CONTENTS[content]
         self.material = material
         self.rng = rng
-        self.height = np.zeros(count)  # above the floor, m
-        self.speed = np.zeros(count)  # upward, m/s, relative to the box
+        # per object, as Python floats: at most seven, stepped every 1 ms, where numpy's per-call cost
+        # would be most of the work (the same IEEE operations either way)
+        self.height = [0.0] * count  # above the floor, m
+        self.speed = [0.0] * count  # upward, m/s, relative to the box
         # objects differ a little (shape, where they sit), so seven never bounce in lockstep
-        self.restitution = (material.restitution if material else 0.0) * rng.uniform(0.8, 1.2, count)
-        self.gap = self.GAP_M * rng.uniform(0.85, 1.15, count)
+        self.restitution = ((material.restitution if material else 0.0) * rng.uniform(0.8, 1.2, count)).tolist()
+        self.gap = (self.GAP_M * rng.uniform(0.85, 1.15, count)).tolist()
 
     def step(self, box_accel: float, t: float, dt: float) -> list[Impact]:
         """Advance dt with the box accelerating upward at box_accel (m/s^2); return impacts."""
         if self.material is None:
             return []
         relative_accel = -self.G - box_accel  # in the box's frame
-        resting = (self.height <= 0) & (self.speed <= 0)
-        # an object on the floor only leaves it when the box drops faster than gravity
-        flying = ~resting | (relative_accel > 0)
-        self.speed[flying] += relative_accel * dt
-        self.height[flying] += self.speed[flying] * dt
+        dv = relative_accel * dt
+        height, speed, gap = self.height, self.speed, self.gap
         impacts: list[Impact] = []
-        for i in np.flatnonzero(flying & ((self.height <= 0) | (self.height >= self.gap))):
-            v = abs(self.speed[i])
-            floor = self.height[i] <= 0
-            self.height[i] = 0.0 if floor else self.gap[i]
-            self.speed[i] = (1 if floor else -1) * self.restitution[i] * v
+        for i in range(len(height)):
+            # an object on the floor only leaves it when the box drops faster than gravity
+            if height[i] <= 0 and speed[i] <= 0 and not relative_accel > 0:
+                continue
+            speed[i] += dv
+            height[i] += speed[i] * dt
+            floor = height[i] <= 0
+            if not floor and height[i] < gap[i]:
+                continue
+            v = abs(speed[i])
+            height[i] = 0.0 if floor else gap[i]
+            speed[i] = (1 if floor else -1) * self.restitution[i] * v
             if floor and v < MIN_IMPACT_SPEED:
-                self.speed[i] = 0.0  # settles on the floor
+                speed[i] = 0.0  # settles on the floor
                 continue
             impacts.append(self._impact(t, v))
         return impacts

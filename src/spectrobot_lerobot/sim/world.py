@@ -44,7 +44,9 @@ RELEASE_OPEN = 45.0
 
 def tip_position(q: np.ndarray) -> np.ndarray:
     """Gripper tip (x, y, z) in m for joint angles q (deg): pan, then three links in a vertical plane."""
-    pan, a1, a2, a3 = np.radians(q[:4])
+    # Python floats: the same IEEE operations as on numpy scalars (math.radians multiplies by pi/180 as
+    # np.radians does), at a third of the cost; it runs twice per 1 ms physics step
+    pan, a1, a2, a3 = (math.radians(v) for v in q[:4].tolist())
     r = L1 * math.sin(a1) + L2 * math.sin(a1 + a2) + L3 * math.sin(a1 + a2 + a3)
     z = SHOULDER_Z + L1 * math.cos(a1) + L2 * math.cos(a1 + a2) + L3 * math.cos(a1 + a2 + a3)
     return np.array([r * math.cos(pan), r * math.sin(pan), z])
@@ -138,6 +140,7 @@ class World:
         self._listeners: list[Callable[[np.ndarray, int, float], None]] = []
         self._wall0: float | None = None
         self._tip_v = 0.0  # vertical tip speed, for the box's acceleration
+        self._tip: tuple[np.ndarray | None, np.ndarray] = (None, np.zeros(3))  # (q, its tip), of the last step
         self.box_accel = 0.0  # the box's (the tip's) vertical acceleration in the last physics step, m/s^2
 
     # ---- episodes -------------------------------------------------------------------------------
@@ -251,10 +254,13 @@ class World:
     def _physics(self, dt: float) -> list:
         w = 2 * math.pi * SERVO_HZ
         acc = w * w * (self._reference() - self.q) - 2 * SERVO_ZETA * w * self.qd
-        self.qd = np.clip(self.qd + acc * dt, -MAX_SPEED, MAX_SPEED)
-        z_before = tip_position(self.q)[2]
+        qd = self.qd + acc * dt
+        self.qd = np.minimum(np.maximum(qd, -MAX_SPEED, out=qd), MAX_SPEED, out=qd)  # np.clip, without its wrappers
+        # the tip before this step: the last step's, unless q was set since (reset_arm)
+        z_before = (self._tip[1] if self._tip[0] is self.q else tip_position(self.q))[2]
         self.q = self.q + self.qd * dt
         tip = tip_position(self.q)
+        self._tip = (self.q, tip)
         v = (tip[2] - z_before) / dt
         box_accel = (v - self._tip_v) / dt
         self._tip_v = v
