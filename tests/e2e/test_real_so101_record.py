@@ -20,7 +20,9 @@ def test_stock_record_with_so101_writes_the_tactile_stream(tmp_path, monkeypatch
     import lerobot.robots.so_follower.so_follower as follower
     import lerobot.teleoperators.so_leader.so_leader as leader
     from lerobot.scripts.lerobot_record import RecordConfig, record
+    from lerobot.utils.import_utils import register_third_party_plugins
 
+    register_third_party_plugins()  # what lerobot-record does before it parses: the spectrobot camera registers
     monkeypatch.setattr(follower, "FeetechMotorsBus", FakeFeetechBus)
     monkeypatch.setattr(leader, "FeetechMotorsBus", FakeFeetechBus)
     root = tmp_path / "so101"
