@@ -223,9 +223,7 @@ def test_the_readmes_stock_loop_is_what_examples_sim_workflow_runs():
     assert [a[0] for a in readme] == [a[0] for a in script] == list(STOCK)
     for ours, theirs in zip(readme, script, strict=True):
         extra = SCRIPT_ONLY.get(ours[0], set())
-        got = {k: v for k, v in options(theirs).items() if k not in extra}
-        assert options(ours) == got, ours[0]
-        assert set(options(theirs)) - set(got) <= extra
+        assert options(ours) == {k: v for k, v in options(theirs).items() if k not in extra}, ours[0]
 
 
 RUN = [b for b in ALL if b.mode == "run"]
