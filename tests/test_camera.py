@@ -135,6 +135,15 @@ def test_a_silent_source_makes_read_latest_time_out(camera):
         camera.read_latest(max_age_ms=500)
 
 
+def test_a_stuck_reader_thread_is_not_blamed_on_the_device(camera):
+    camera.connect()
+    source = camera._source
+    source._poll = lambda: source._stop.wait(1.5)  # one read that does not return: starved, or blocked
+    time.sleep(0.7)
+    with pytest.raises(TimeoutError, match="reader thread has not finished a read for [0-9]+ ms: it is starved"):
+        camera.read_latest(max_age_ms=500)
+
+
 def test_a_starved_frame_clock_is_not_blamed_on_the_device(camera):
     from spectrobot_lerobot import frame_clock
 

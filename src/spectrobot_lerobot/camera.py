@@ -60,16 +60,19 @@ class FrameInfo:
     newest_indices: tuple[int, ...] = ()  # per channel shown, the stream index of its newest sample
 
 
-def stale_cause(since_tick_ms: float, fps: float) -> str:
-    """Why no frame is new: the frame clock itself did not run (this process starved of CPU) or it ran and
-    no samples had arrived (the device stopped)."""
-    load = os.getloadavg()[0]
+def stale_cause(since_tick_ms: float, fps: float, since_poll_ms: float, poll_interval_s: float) -> str:
+    """Why no frame is new: the frame clock itself did not run (this process starved of CPU), the source's
+    reader did not finish a read for many poll intervals (starved, or blocked: the samples may be waiting
+    in the device's buffers), or both ran and no samples had arrived (the device stopped)."""
+    load = f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
     if since_tick_ms > 3 * 1e3 / fps:
         return (f"the camera's frame clock has not run for {since_tick_ms:.0f} ms: this process is starved of "
-                f"CPU (load average {load:.1f} on {os.cpu_count()} cores), not the device; free the CPU or "
+                f"CPU ({load}), not the device; free the CPU or raise the priority of the recording")
+    if since_poll_ms > max(250.0, 5e3 * poll_interval_s):
+        return (f"the source's reader thread has not finished a read for {since_poll_ms:.0f} ms: it is starved of "
+                f"CPU or blocked ({load}), so the device's samples have not been taken yet; free the CPU or "
                 f"raise the priority of the recording")
-    return (f"the frame clock runs but no samples arrived: the device has stopped delivering samples "
-            f"(load average {load:.1f} on {os.cpu_count()} cores)")
+    return f"the frame clock runs but no samples arrived: the device has stopped delivering samples ({load})"
 
 
 class SpectrobotCamera(Camera):
@@ -335,8 +338,10 @@ class SpectrobotCamera(Camera):
         now = time.perf_counter()
         age_ms = (now - info.timestamp) * 1e3
         if age_ms > max_age_ms:
+            source = self._source  # None only if disconnect() runs beside this read
+            since_poll_ms, poll_s = ((now - source.last_poll) * 1e3, source.poll_interval_s) if source else (0.0, 1.0)
             raise TimeoutError(f"{self}: newest frame is {age_ms:.0f} ms old (max_age_ms={max_age_ms}); "
-                               + stale_cause((now - self._last_tick) * 1e3, self._fps))
+                               + stale_cause((now - self._last_tick) * 1e3, self._fps, since_poll_ms, poll_s))
         if self._raw is not None:
             self._raw.check()
             self._raw.delivered(info.frame, "read_latest")

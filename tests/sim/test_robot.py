@@ -204,6 +204,61 @@ def test_a_robot_reconnects_to_the_same_world_its_camera_hears(tmp_path):
         teleop.disconnect()
 
 
+def stall_reader_once(source, seconds: float) -> None:
+    """The source's next read takes `seconds`: its reader thread stalls, as a starved process's does."""
+    poll = source._poll
+
+    def stalled() -> None:
+        source._poll = poll
+        source._stop.wait(seconds)
+
+    source._poll = stalled
+
+
+def test_an_observation_after_a_stall_gets_the_next_frame_not_the_stale_one(tmp_path, caplog):
+    robot, teleop = make(tmp_path, tactile=SpectrobotCameraConfig(source=SimWorldSourceConfig(), width=32))
+    teleop.connect()
+    robot.connect()
+    try:
+        cam = robot.cameras["tactile"]
+        control_loop(robot, teleop, 0.2)
+        stall_reader_once(cam._source, 1.0)
+        time.sleep(0.6)  # the newest frame is now older than read_latest's 500 ms
+        stale = cam.frame_info
+        with caplog.at_level(logging.WARNING, logger="spectrobot_lerobot.sim.robot"):
+            obs = robot.get_observation()
+        info = cam.frame_info
+        assert info.frame > stale.frame and info.newest_index > stale.newest_index
+        assert (obs["tactile"] == cam.read_latest()).all()  # the frame handed out is the new one
+        warned = [r.getMessage() for r in caplog.records]
+        assert len(warned) == 1 and "reader thread has not finished a read" in warned[0]
+        control_loop(robot, teleop, 0.2)  # and the loop goes on, with every sample of the stall
+        assert cam.frame_info.lost_samples == 0 and cam.frame_info.discontinuities == 0
+        with caplog.at_level(logging.WARNING, logger="spectrobot_lerobot.sim.robot"):
+            robot.disconnect()
+        assert "1 observations found a stale camera frame" in caplog.records[-1].getMessage()
+    finally:
+        if robot.is_connected:
+            robot.disconnect()
+        teleop.disconnect()
+
+
+def test_an_observation_of_a_silent_sensor_still_raises_within_the_read_bound(tmp_path):
+    robot, _ = make(tmp_path, tactile=SpectrobotCameraConfig(source=SimWorldSourceConfig(), width=32))
+    robot.connect()
+    try:
+        source = robot.cameras["tactile"]._source
+        source._poll = lambda: source._stop.wait(0.01)  # the reader runs, and hands on nothing
+        time.sleep(0.6)
+        t0 = time.perf_counter()
+        with pytest.raises(TimeoutError, match="no new frame within 1000 ms") as raised:
+            robot.get_observation()
+        assert time.perf_counter() - t0 < 2.0
+        assert "stopped delivering" in str(raised.value.__cause__)
+    finally:
+        robot.disconnect()
+
+
 @pytest.mark.parametrize("source, warned", [(SimWorldSourceConfig(), False), (SimulatedSourceConfig(), True)])
 def test_a_tactile_camera_that_does_not_hear_the_box_is_warned_about_at_connect(tmp_path, caplog, source, warned):
     robot, _ = make(tmp_path, tactile=SpectrobotCameraConfig(source=source, width=32))

@@ -104,6 +104,7 @@ class SpectrobotSimSO101(Robot):
         self._returned = False  # a burst of actions (a return to the start pose) ended the box
         self._steps = 0  # control steps on the current box: observations followed by exactly one action
         self._episodes = 0  # boxes counted as episodes so far: the next one's number
+        self._stale_frames = 0  # observations whose newest camera frame had gone stale (a stalled process)
 
     @cached_property
     def observation_features(self) -> dict[str, Any]:
@@ -213,9 +214,28 @@ class SpectrobotSimSO101(Robot):
         obs: dict[str, Any] = {f"{j}.pos": float(v) for j, v in zip(JOINTS, q, strict=True)}
         obs["top"] = world.render_top(self.config.top_height, self.config.top_width)
         for key, cam in self.cameras.items():
-            obs[key] = cam.read_latest()
+            obs[key] = self._fresh_frame(key, cam)
         self._observed = True
         return obs
+
+    def _fresh_frame(self, key: str, cam: Any) -> Any:
+        """The camera's newest frame, or, when it has gone stale, the next one (within the camera's read()
+        bound). The world runs in this process: a stall of the process (a starved host, which the record
+        loop's own "running slower" warning shows) holds up the world's sensor stream as well, and its
+        samples reach the camera a tick after the process runs again. That frame belongs to this
+        observation; the stale one would pair old touch with new joints. A camera that stays silent still
+        raises (read()'s TimeoutError, chained to the stale frame's)."""
+        try:
+            return cam.read_latest()
+        except TimeoutError as stale:
+            self._stale_frames += 1
+            if self._stale_frames == 1:
+                log.warning("%s: camera %r: %s; waiting for its next frame (this process stalled: further "
+                            "stale frames are counted and reported at disconnect)", self, key, stale)
+            try:
+                return cam.read()
+            except TimeoutError as silent:
+                raise silent from stale
 
     def send_action(self, action: dict[str, Any]) -> dict[str, Any]:
         world = self._require_world()
@@ -231,6 +251,10 @@ class SpectrobotSimSO101(Robot):
 
     def disconnect(self) -> None:
         world = self._require_world()
+        if self._stale_frames:
+            log.warning("%s: %d observations found a stale camera frame and waited for the next one (the "
+                        "process stalled; see the record loop's \"running slower\" warnings)", self,
+                        self._stale_frames)
         self._close_step()
         self._finish_episode(world)
         world.episode = None

@@ -17,6 +17,7 @@ import abc
 import importlib
 import logging
 import threading
+import time
 from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Callable, Hashable, Mapping
@@ -311,6 +312,9 @@ class Source(ABC):
         self._lock = threading.RLock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        #: perf_counter() when the reader's last `_poll` returned: a camera tells a stuck or starved reader
+        #: (its poll has not returned for many poll intervals) from a device that sends nothing
+        self.last_poll = time.perf_counter()
 
     # ---- what backends implement -------------------------------------------------------------
     @abstractmethod
@@ -394,6 +398,7 @@ class Source(ABC):
     def open(self) -> None:
         self._connect()
         self._stop.clear()
+        self.last_poll = time.perf_counter()
         self._thread = threading.Thread(target=self._run, name=f"spectrobot-{self.name}", daemon=True)
         self._thread.start()
 
@@ -440,8 +445,10 @@ class Source(ABC):
         while not self._stop.is_set():
             try:
                 self._poll()
+                self.last_poll = time.perf_counter()
                 failed = False
             except Exception as exc:  # a backend fault reaches every consumer, then we retry
+                self.last_poll = time.perf_counter()
                 if not isinstance(exc, SourceLostError | ConnectionError):
                     log.exception("reader of %s failed", self.name)
                 if not failed:
