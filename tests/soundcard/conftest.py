@@ -34,6 +34,7 @@ def alsa(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[AlsaHome]:
     (home / ".config" / "pulse").mkdir(parents=True)
     (home / ".config" / "pulse" / "client.conf").write_text("autospawn = no\n")
     monkeypatch.setenv("HOME", str(home))
+    monkeypatch.setenv("XDG_RUNTIME_DIR", str(home))  # else each client's runtime dir is a /tmp/pulse-* left behind
     monkeypatch.setenv("PULSE_CLIENTCONFIG", str(home / ".config" / "pulse" / "client.conf"))
     yield AlsaHome(home)
     monkeypatch.undo()

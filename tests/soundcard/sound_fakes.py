@@ -107,7 +107,7 @@ class PulseServer:
 
     def _hold(self, source: str) -> None:
         """Start the client and return once its first samples arrived: the old long block is then over."""
-        env = {**os.environ, "PULSE_SERVER": self.server, "HOME": str(self.root)}
+        env = {**os.environ, "PULSE_SERVER": self.server, "HOME": str(self.root), "XDG_RUNTIME_DIR": str(self.root)}
         out = self.root / f"holder{len(self.holders)}.raw"  # a few hundred kB/s, deleted with tmp_path
         with open(out, "wb") as sink:
             self.holders.append(subprocess.Popen(["parec", "--raw", "--latency-msec=10", f"--device={source}"],
