@@ -6,6 +6,11 @@
 # A test whose system part is missing is a skip here (its reason in the summary) and a failure with CI=true.
 set -euo pipefail
 export SPECTROBOT_TEST_DEPS=1  # the set-up also brings what the tests drive: PulseAudio, Xvfb, the ARM compiler
+# One thread for torch and BLAS in every process of the session, unless the caller sets it: four streams share
+# the cores, and a second OpenMP thread per process mostly spins against them (measured on 2 cores: 932 -> 888
+# CPU-s, docs/development.md). OMP_NUM_THREADS=2 scripts/test.sh runs it at two (another reduction order, as
+# another CPU's kernels give: the suite passes either way).
+export OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}"
 source "$(dirname "${BASH_SOURCE[0]}")/env.sh"
 source "$ROOT/scripts/lerobot07.sh"  # SPECTROBOT_LEROBOT07: LeRobot 0.7 as an overlay, for the tests on both
 source "$ROOT/scripts/diffusers.sh"  # SPECTROBOT_DIFFUSERS: diffusers as an overlay, for the diffusion-policy test

@@ -4,7 +4,7 @@ saliency tests analyse; `stock_loop`: examples/sim_workflow.sh, the four stock L
 LANE_JOBS of test modules), each once, as processes of their own, started when the first test begins and
 run one after the other on the second core while the tests that need none of them run; the tests that
 read them run last. Side jobs (SIDE_JOBS: the jobs that wait for nothing in real time: the recipe's runs,
-simulations, the render script's refusals) run in a thread of their own beside both, at nice 19 (which
+simulations, the scripts' refusals) run in a thread of their own beside both, at nice 19 (which
 Linux's autogroups make an equal share: Job.start). The tests that mostly wait in real time (servers, sound,
 pseudo-terminals) run in a second pytest process beside all of it (tests/streams.py)."""
 
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -79,7 +80,8 @@ class Job:
 
     def start(self) -> None:
         with SPAWNING, self.stdout_path.open("w") as out, self.stderr_path.open("w") as err:
-            argv = ["nice", "-n", str(self.nice), *self.argv] if self.nice else self.argv
+            # nice by its path: a job's own env may have a PATH without it
+            argv = [shutil.which("nice") or "nice", "-n", str(self.nice), *self.argv] if self.nice else self.argv
             # a session of its own, which stop() kills whole. With the kernel's autogroups (Linux's default;
             # sched_autogroup_enabled=1 here) a session is a scheduling group with an equal share of the CPU
             # whatever its nice value: a lane job keeps real time beside the tests, and `nice` only orders the
@@ -148,8 +150,18 @@ def recipe_job(factory: pytest.TempPathFactory, jobs: dict[str, Job], version: s
                    EVAL_EPISODES="3", EPISODE_LENGTH="30", WORKERS="0", TRAIN_ARGS=TINY_ACT)
     argv = ["bash", str(EXAMPLES / "cpu_recipe.sh"), str(work)]
     if version == "lerobot07":
+        # one condition on 0.7: the blank one differs only in the env's own camera setting, not in what LeRobot
+        # runs, and its lerobot-eval costs ~19 CPU-s
+        env["CONDITIONS"] = RECIPE_CONDITIONS[version]
+        if "recipe" in jobs:  # 0.7 trains on the dataset 0.6 wrote (run before it on the side; the script skips
+            # a dataset that exists): spectrobot-sim-dataset runs on 0.7 in tests/cli/test_sim_dataset.py
+            (work / "dataset").symlink_to(jobs["recipe"].work / "dataset", target_is_directory=True)
         argv, env = on_lerobot07(argv, env)
     return Job(f"examples/cpu_recipe.sh [{version}]", argv, env, work, 840)
+
+
+#: the eval conditions of the shortened recipe, per LeRobot version (examples/cpu_recipe.sh CONDITIONS)
+RECIPE_CONDITIONS = {"lerobot06": "tactile blank", "lerobot07": "tactile"}
 
 
 def recipe_saliency_job(factory: pytest.TempPathFactory, jobs: dict[str, Job]) -> Job:
@@ -180,7 +192,7 @@ def stock_loop_job(factory: pytest.TempPathFactory, jobs: dict[str, Job], versio
 
 # The lane: the long runs of the session, each once, as processes of their own, one after the other in a
 # thread started before the first test (one core), while the tests that need none of them run; the tests
-# that read them run last, in the lane's order. Two kinds:
+# that read them run last, in the lane's order, a group whose jobs have ended first (pytest_runtestloop). Two kinds:
 # - a fixture of this file (a test that asks for it waits for its job): the jobs below;
 # - a test module's own: `LANE_JOBS = {name: make}` in the module, make(work) -> {"argv": [...], "env": {...}
 #   (default: lane_env(work)), "timeout": s (default 300), "lerobot07": True to run it on LeRobot 0.7}
@@ -189,17 +201,20 @@ def stock_loop_job(factory: pytest.TempPathFactory, jobs: dict[str, Job], versio
 # SIDE_JOBS (of either kind) run in a thread of their own from the start, one after the other, at nice 19:
 # the tests that read none of the jobs leave a core idle about a third of the time (they wait for servers,
 # sound, pseudo-terminals; measured: 1.55 of 2 cores busy), and that is the time the side takes. Only jobs
-# that wait for nothing in real time belong there (a starved lerobot-record would miss its frames); they are
-# read last. With autogroups (Linux's default) the nice value does not lower a job's share against the tests
-# (Job.start); measured, that is the faster order here: the side's ~300 CPU-s chain then ends before the tests.
+# that wait for nothing in real time belong there (a starved lerobot-record would miss its frames). Their
+# readers run when their job has ended, even while a lane job still runs (pytest_runtestloop). With
+# autogroups (Linux's default) the nice value does not lower a job's share against the tests (Job.start);
+# measured, that is the faster order here: the side's ~300 CPU-s chain then ends before the tests.
 FIXTURE_JOBS = {"recipe": recipe_job, "recipe_saliency": recipe_saliency_job, "stock_loop": stock_loop_job,
                 "stock_loop_lerobot07": partial(stock_loop_job, version="lerobot07"),
                 "recipe_lerobot07": partial(recipe_job, version="lerobot07")}
 # the recipe's runs (their recordings are spectrobot-sim-dataset's, their rollouts lerobot-eval's), two
-# modules' simulations, a simulated dataset and the render script's refusals; the jobs that record in real time
-# (lerobot-record, the live display) stay in the lane. Lane and side take about as long (the summary says).
+# modules' simulations, a simulated dataset, and the refusals of the render and saliency scripts and of the
+# installed LeRobot scripts; the jobs that record in real time (lerobot-record, the live display) stay in the
+# lane. Lane and side take about as long (the summary says).
 SIDE_JOBS = ("probe_runs", "control_rate_counts", "sim_dataset_2_jobs", "render_script[empty WAV]",
-             "render_script[--fps=0]", "recipe", "recipe_saliency", "recipe_lerobot07")
+             "render_script[--fps=0]", "saliency_script_bad_policy", "refused_lerobot-record",
+             "refused_lerobot-eval", "recipe", "recipe_saliency", "recipe_lerobot07")
 
 
 def _module_jobs(items: list[pytest.Item]) -> dict[str, tuple[object, str]]:
@@ -230,12 +245,17 @@ def _lane_order(items: list[pytest.Item]) -> list[str]:
     return [n for n in named if n not in SIDE_JOBS] + [n for n in named if n in SIDE_JOBS]
 
 
-def _waits_for(item: pytest.Item, order: list[str]) -> int:
-    """1 + the lane position of the last job `item` reads (0: none)."""
+def _reads(item: pytest.Item) -> list[str]:
+    """The jobs `item` reads: its fixture jobs, and its module's LANE_JOBS if it asks for the lane."""
     names = _fixture_jobs(item)
     if "lane" in getattr(item, "fixturenames", ()):
         names += list(getattr(getattr(item, "module", None), "LANE_JOBS", {}))
-    return max((order.index(n) + 1 for n in names if n in order), default=0)
+    return names
+
+
+def _waits_for(item: pytest.Item, order: list[str]) -> int:
+    """1 + the lane position of the last job `item` reads (0: none)."""
+    return max((order.index(n) + 1 for n in _reads(item) if n in order), default=0)
 
 
 @pytest.hookimpl(tryfirst=True)  # before `-m` selects
@@ -250,6 +270,45 @@ def pytest_collection_finish(session: pytest.Session) -> None:
     order = _lane_order(session.items)
     session.items.sort(key=lambda item: _waits_for(item, order))  # stable: otherwise the collection's order
     _LANE["groups"] = {item.nodeid: (["(none)", *order])[_waits_for(item, order)] for item in session.items}
+
+
+def _ready_first(rest: list[pytest.Item]) -> list[pytest.Item]:
+    """`rest` (in lane order) with the first group whose jobs have all ended moved to the front: the lane and
+    the side are two chains, so a side job's readers need not wait behind a lane job that still runs."""
+    jobs, groups = _LANE.get("jobs", {}), _LANE.get("groups", {})
+
+    def ready(item: pytest.Item) -> bool:
+        return all(jobs[n].done.is_set() for n in _reads(item) if n in jobs)
+
+    by_group: dict[str, list[pytest.Item]] = {}
+    for item in rest:
+        by_group.setdefault(groups.get(item.nodeid), []).append(item)
+    chosen = next((g for g, members in by_group.items() if all(ready(i) for i in members)), None)
+    if chosen is None:
+        return rest
+    return by_group[chosen] + [item for item in rest if groups.get(item.nodeid) != chosen]
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtestloop(session: pytest.Session) -> bool | None:
+    """pytest's own loop, except that at the end of each group of tests the next group is the first whose jobs
+    have ended (_ready_first), or the next in lane order when none has."""
+    if session.testsfailed and not session.config.option.continue_on_collection_errors:
+        raise session.Interrupted(f"{session.testsfailed} error{'s' if session.testsfailed != 1 else ''} "
+                                  "during collection")
+    if session.config.option.collectonly or not _LANE.get("groups"):
+        return None  # pytest's own loop
+    items, groups = session.items, _LANE["groups"]
+    for i in range(len(items)):
+        if i + 1 < len(items) and groups.get(items[i + 1].nodeid) != groups.get(items[i].nodeid):
+            items[i + 1:] = _ready_first(items[i + 1:])  # decided before items[i] runs: it needs its nextitem
+        item, nextitem = items[i], items[i + 1] if i + 1 < len(items) else None
+        item.config.hook.pytest_runtest_protocol(item=item, nextitem=nextitem)
+        if session.shouldfail:
+            raise session.Failed(session.shouldfail)
+        if session.shouldstop:
+            raise session.Interrupted(session.shouldstop)
+    return True
 
 
 def pytest_runtest_logstart(nodeid: str) -> None:
@@ -289,7 +348,13 @@ def _lane(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFacto
                 with lock:  # no job starts once the session stops the lane
                     if stopping.is_set():
                         return
-                    job.start()
+                    try:
+                        job.start()
+                    except OSError as e:  # the next jobs still run; the readers of this one say why
+                        job.stderr_path.write_text(f"{job.name}: could not start {job.argv[0]}: {e}\n")
+                        job.returncode = 127
+                        job.done.set()
+                        continue
                 started = time.monotonic()
                 job.wait()
                 job.span = (started, time.monotonic())

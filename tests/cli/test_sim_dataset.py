@@ -1,5 +1,7 @@
 """spectrobot-sim-dataset: the gym env's episodes as a LeRobot dataset, frame for frame, written in parallel
-shares and merged by LeRobot; tactile video lossless."""
+shares and merged by LeRobot; tactile video lossless. The installed script runs on LeRobot 0.7 (scripts/
+lerobot07.sh's overlay: its writer and merge), and the venv's 0.6.1 reads what it wrote; the recipe's run of it
+(tests/conftest.py `recipe`) is on 0.6.1."""
 
 from __future__ import annotations
 
@@ -24,11 +26,14 @@ def _dataset_run(work):
                      "--camera={n_fft: 256, width: 64, height: 32}", "--jobs=2", "--progress=false"]}
 
 
-LANE_JOBS = {"sim_dataset_2_jobs": _dataset_run}
+LANE_JOBS = {"sim_dataset_2_jobs": lambda work: {**_dataset_run(work), "lerobot07": True}}
 
 
 @pytest.fixture(scope="module")
 def dataset(lane):
+    from system_parts import require_lerobot07
+
+    require_lerobot07()
     job = lane["sim_dataset_2_jobs"]
     result = job.result()
     assert result.returncode == 0, result.stderr[-3000:]

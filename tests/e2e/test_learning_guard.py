@@ -2,9 +2,9 @@
 demonstrations, a tiny ACT trained 10 steps of batch 4 whose loss must go down, 3 eval episodes with the tactile
 image and 3 blanked), and the eval's per-episode labels, spectrobot-report and eval_info.json agreeing
 episode by episode. All stock console scripts, on the venv's LeRobot 0.6.1 and again on LeRobot 0.7.x
-(scripts/lerobot07.sh's overlay). The runs are the session's `recipe` and `recipe_lerobot07`
-(tests/conftest.py): the saliency tests analyse the first one's dataset and policy, so the suite trains it
-once per version."""
+(scripts/lerobot07.sh's overlay; there the tactile condition only: conftest.RECIPE_CONDITIONS). The runs are
+the session's `recipe` and `recipe_lerobot07` (tests/conftest.py): the saliency tests analyse the first one's
+dataset and policy, so the suite trains it once per version."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import json
 import re
 
 import pytest
+from conftest import RECIPE_CONDITIONS
 
 from spectrobot_lerobot.cli.report import build_report, eval_info_successes
 from spectrobot_lerobot.episodes import read_episodes
@@ -23,14 +24,15 @@ def recipe_run(request: pytest.FixtureRequest):
     recipe = request.getfixturevalue(request.param)
     version = re.search(r"spectrobot: \S+ LeRobot (\S+);", recipe.log)
     assert version, recipe.log[:2000]
-    assert version[1].startswith("0.7." if request.param.endswith("lerobot07") else "0.6."), version[1]
-    return recipe
+    lerobot07 = request.param.endswith("lerobot07")
+    assert version[1].startswith("0.7." if lerobot07 else "0.6."), version[1]
+    return recipe, sorted(RECIPE_CONDITIONS["lerobot07" if lerobot07 else "lerobot06"].split())
 
 
 @pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_the_recipe_learns_and_eval_labels_report_and_eval_info_agree(recipe_run):
-    recipe = recipe_run
+    recipe, conditions = recipe_run
     tmp_path = recipe.work
     losses = [float(x) for x in re.findall(r"\bloss:([0-9.]+)", recipe.log)]
     assert len(losses) >= 10, losses
@@ -43,9 +45,9 @@ def test_the_recipe_learns_and_eval_labels_report_and_eval_info_agree(recipe_run
                         "observation.images.top": {"type": "VISUAL", "shape": [3, 48, 64]}}
 
     report = build_report([str(tmp_path / "eval")])
-    assert sorted(c["condition"] for c in report["conditions"]) == ["blank", "tactile"]
-    assert len(report["eval_info_checks"]) == 2 and all(c["agrees"] for c in report["eval_info_checks"])
-    for condition in ("tactile", "blank"):
+    assert sorted(c["condition"] for c in report["conditions"]) == conditions
+    assert len(report["eval_info_checks"]) == len(conditions) and all(c["agrees"] for c in report["eval_info_checks"])
+    for condition in conditions:
         folder = tmp_path / "eval" / condition
         labels = read_episodes([folder])
         # held out by default: lerobot-eval's default seed 1000 plays env episodes 1000.. (the dataset holds
