@@ -142,6 +142,10 @@ def on_lerobot07(argv: list[str], env: dict[str, str]) -> tuple[list[str], dict[
     return argv, with_overlay(env, overlay)
 
 
+#: the eval conditions of the shortened recipe, per LeRobot version (examples/cpu_recipe.sh CONDITIONS)
+RECIPE_CONDITIONS = {"lerobot06": "tactile blank", "lerobot07": "tactile"}
+
+
 def recipe_job(factory: pytest.TempPathFactory, jobs: dict[str, Job], version: str = "lerobot06") -> Job:
     work = factory.mktemp(f"cpu_recipe_{version}")
     # JOBS=1: each worker process of spectrobot-sim-dataset imports LeRobot (~7 CPU-s) to write 2 episodes of
@@ -158,10 +162,6 @@ def recipe_job(factory: pytest.TempPathFactory, jobs: dict[str, Job], version: s
             (work / "dataset").symlink_to(jobs["recipe"].work / "dataset", target_is_directory=True)
         argv, env = on_lerobot07(argv, env)
     return Job(f"examples/cpu_recipe.sh [{version}]", argv, env, work, 840)
-
-
-#: the eval conditions of the shortened recipe, per LeRobot version (examples/cpu_recipe.sh CONDITIONS)
-RECIPE_CONDITIONS = {"lerobot06": "tactile blank", "lerobot07": "tactile"}
 
 
 def recipe_saliency_job(factory: pytest.TempPathFactory, jobs: dict[str, Job]) -> Job:
